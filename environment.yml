@@ -1,0 +1,24 @@
+# conda env create -f environment.yml && conda activate scapekit && pip install -e . --no-deps
+# Versions verified together on Python 3.11 (see constraints.txt for the pip equivalent).
+name: scapekit
+channels:
+  - conda-forge
+dependencies:
+  - python=3.11
+  - numpy=2.4.6
+  - scipy=1.17.1
+  - trimesh=5.2.4
+  - jax=0.10.2
+  - jaxlib=0.10.2
+  - equinox=0.13.8
+  - optimistix=0.1.0
+  - jaxtyping=0.3.11
+  - matplotlib-base=3.11.2
+  - jupyterlab=4.6.7
+  - ipywidgets=8.1.9
+  - pythreejs=2.4.2
+  - jupytext=1.19.7
+  - nbclient=0.11.0
+  - ipykernel=7.4.0
+  - pytest=9.2.0
+  - pip

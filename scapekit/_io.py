@@ -1,0 +1,79 @@
+"""Saving and loading stage values: one ``.npz`` with the arrays and a JSON header.
+
+Stage results (a database, a morphable model, a fit ...) are frozen dataclasses. They are
+saved as a NumPy ``.npz`` holding their arrays plus a ``header`` entry: UTF-8 JSON with the
+stage name, a schema version and the scalar fields. Files are written to a temporary name in
+the destination folder and renamed, so a crash never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import BadInputError
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise BadInputError(f"cannot write {path}: folder {folder} does not exist; create it first")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def save_npz(path: str | os.PathLike, header: dict[str, Any], arrays: dict[str, np.ndarray]) -> Path:
+    """Save arrays and a JSON header as one ``.npz`` (deterministic bytes, atomic)."""
+    buffer = io.BytesIO()
+    members = dict(arrays)
+    members["header"] = np.frombuffer(
+        json.dumps(header, sort_keys=True, separators=(",", ":")).encode(), dtype=np.uint8
+    )
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as zf:
+        for key in sorted(members):
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.ascontiguousarray(members[key]), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, member.getvalue(), compresslevel=6)
+    return atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_npz(path: str | os.PathLike, stage: str, schema_version: int) -> tuple[dict, dict]:
+    """Load a stage file saved by :func:`save_npz`, checking its stage name and schema."""
+    path = Path(path)
+    if not path.is_file():
+        raise BadInputError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise BadInputError(f"{path}: not a scapekit stage file ({exc})") from None
+    if "header" not in arrays:
+        raise BadInputError(f"{path}: not a scapekit stage file (no header)")
+    header = json.loads(bytes(arrays.pop("header")).decode())
+    if header.get("stage") != stage:
+        raise BadInputError(f"{path}: holds a {header.get('stage')!r} stage, expected {stage!r}")
+    if header.get("schema_version") != schema_version:
+        raise BadInputError(
+            f"{path}: schema version {header.get('schema_version')}, this scapekit reads "
+            f"{schema_version}; rebuild it with this version"
+        )
+    return header, arrays

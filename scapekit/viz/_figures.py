@@ -1,0 +1,297 @@
+"""Static matplotlib pictures of bodies (no browser, no GUI backend needed).
+
+:func:`plot_bodies` draws one or more meshes side by side as a fast
+flat-shaded render: the triangles are projected orthographically
+(front view: X right, Y up; side view: Z right, Y up), back faces are culled,
+the rest are sorted far-to-near (painter's algorithm) and drawn as a single
+:class:`~matplotlib.collections.PolyCollection` per body with Lambert shading
+computed from the face normals.  Skeletons are overlaid as lines and dots.
+
+All bodies share one axes and one scale, so differences in height and girth
+between reshaped avatars are directly visible.
+
+:func:`save_figure` writes a figure atomically (temporary file in the same
+folder, then :func:`os.replace`), so a crash never leaves a half-written PNG.
+
+Nothing here changes global matplotlib state: when no figure is given, a
+:class:`matplotlib.figure.Figure` is created directly with an Agg canvas
+(not through :mod:`matplotlib.pyplot`), so it needs no display and is not
+kept alive by pyplot's figure registry.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from typing import Optional, Sequence
+
+import numpy as np
+
+__all__ = ["plot_bodies", "save_figure", "VIEWS"]
+
+#: Orthographic views: (screen-right, screen-up, toward-viewer) unit vectors.
+#: Each triple is right-handed (right x up = toward).
+VIEWS = {
+    "front": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+    "back": ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0)),
+    "side": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0)),
+}
+
+_BODY_RGB = np.array([0.80, 0.76, 0.72])
+_SKELETON_COLOR = "#e4572e"
+_AMBIENT = 0.25
+
+
+def _new_figure(data_aspect: float):
+    """Agg-backed Figure (no pyplot) 5 in tall, as wide as the data needs."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    height = 5.0
+    width = float(np.clip(height * data_aspect, 2.0, 30.0))
+    fig = Figure(figsize=(width, height), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _resolve_axes(ax_or_fig, data_aspect: float):
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure, SubFigure
+
+    if ax_or_fig is None:
+        fig = _new_figure(data_aspect)
+        return fig.add_axes((0.0, 0.0, 1.0, 1.0))
+    if isinstance(ax_or_fig, Axes):
+        return ax_or_fig
+    if isinstance(ax_or_fig, (Figure, SubFigure)):
+        return ax_or_fig.add_axes((0.0, 0.0, 1.0, 1.0))
+    raise ValueError(
+        "ax_or_fig should be a matplotlib Axes, a Figure, or None, got "
+        f"{type(ax_or_fig).__name__}"
+    )
+
+
+def _shaded_triangles(v: np.ndarray, faces: np.ndarray, basis: np.ndarray):
+    """Project, cull, sort and shade the triangles of one body.
+
+    Returns ``(polys, rgb, xy)``: polys (k, 3, 2) screen triangles, far to
+    near; rgb (k, 3) face colours; xy (n_verts, 2) projected vertices.
+    """
+    right, up, toward = basis
+    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
+    fn = np.cross(b - a, c - a)
+    length = np.linalg.norm(fn, axis=1)
+    nz = length > 0
+    facing = fn @ toward
+    keep = nz & (facing > 0)  # back-face culling (outward CCW normals)
+    fn = fn[keep] / length[keep, None]
+    f = faces[keep]
+
+    proj = np.stack([v @ right, v @ up], axis=1)
+    depth = v @ toward
+    order = np.argsort(depth[f].mean(axis=1), kind="stable")  # far first
+    f = f[order]
+    fn = fn[order]
+
+    light = toward + 0.35 * up - 0.25 * right
+    light = light / np.linalg.norm(light)
+    lambert = np.clip(fn @ light, 0.0, 1.0)
+    shade = _AMBIENT + (1.0 - _AMBIENT) * lambert
+    rgb = np.clip(shade[:, None] * _BODY_RGB[None, :], 0.0, 1.0)
+    return proj[f], rgb, proj
+
+
+def plot_bodies(
+    ax_or_fig,
+    list_of_vertex_arrays: Sequence[np.ndarray],
+    faces: np.ndarray,
+    joints_list: Optional[Sequence[Optional[np.ndarray]]] = None,
+    parents: Optional[np.ndarray] = None,
+    view: str = "front",
+    titles: Optional[Sequence[str]] = None,
+):
+    """Draw several bodies side by side as flat-shaded silhouettes.
+
+    Parameters
+    ----------
+    ax_or_fig : matplotlib Axes, Figure, or None
+        Where to draw.  An Axes is drawn into; a Figure gets one new axes
+        covering it; ``None`` creates a new Agg-backed Figure (not registered
+        with pyplot, so no GUI backend is needed or selected).
+    list_of_vertex_arrays : sequence of array_like, each shape (n_verts, 3)
+        Vertex positions of each body, metres, Y up, facing +Z.  A single
+        (n_verts, 3) array is accepted as one body.
+    faces : array_like of int, shape (n_faces, 3)
+        Triangles shared by all bodies (same topology), CCW seen from
+        outside.
+    joints_list : sequence of (array_like of shape (n_joints, 3) or None), optional
+        Joint positions per body (``None`` entries skip a body's skeleton).
+        Requires ``parents``.
+    parents : array_like of int, shape (n_joints,), optional
+        Parent of each joint, -1 for the root.
+    view : {"front", "side", "back"}
+        ``"front"`` projects onto X (horizontal) and Y (vertical), looking
+        down -Z; ``"side"`` onto Z and Y, looking from -X toward +X (the body
+        faces right); ``"back"`` onto -X and Y.
+    titles : sequence of str, optional
+        One label per body, written above it.
+
+    Returns
+    -------
+    ax : matplotlib.axes.Axes
+        The axes drawn into (``ax.figure`` is the figure to save).
+
+    Notes
+    -----
+    Bodies keep their own vertical position (so heights compare directly) and
+    are centred horizontally in equal-width slots.  Back faces are culled, so
+    open meshes show no interior through holes.
+    """
+    from matplotlib.collections import LineCollection, PolyCollection
+
+    from ._viewer import _check_faces, _check_parents, _check_points
+
+    if view not in VIEWS:
+        raise ValueError(f"view should be one of {sorted(VIEWS)}, got {view!r}")
+    basis = np.asarray(VIEWS[view], dtype=np.float64)
+
+    if isinstance(list_of_vertex_arrays, np.ndarray) and list_of_vertex_arrays.ndim == 2:
+        list_of_vertex_arrays = [list_of_vertex_arrays]
+    bodies = [_check_points(f"vertices[{i}]", v) for i, v in enumerate(list_of_vertex_arrays)]
+    if not bodies:
+        raise ValueError("list_of_vertex_arrays should contain at least one body, got none")
+    n_verts = bodies[0].shape[0]
+    for i, v in enumerate(bodies):
+        if v.shape[0] != n_verts:
+            raise ValueError(
+                f"all bodies should share the same faces and vertex count; body 0 has "
+                f"{n_verts} vertices, body {i} has {v.shape[0]}"
+            )
+    faces = _check_faces(faces, n_verts)
+
+    n = len(bodies)
+    if joints_list is not None:
+        if isinstance(joints_list, np.ndarray) and joints_list.ndim == 2:
+            joints_list = [joints_list]
+        if len(joints_list) != n:
+            raise ValueError(
+                f"joints_list should have one entry per body ({n}), got {len(joints_list)}"
+            )
+        if parents is None:
+            raise ValueError("parents is required when joints_list is given")
+        joints_list = [None if j is None else _check_points(f"joints_list[{i}]", j)
+                       for i, j in enumerate(joints_list)]
+        shapes = {j.shape[0] for j in joints_list if j is not None}
+        if len(shapes) > 1:
+            raise ValueError(f"all skeletons should have the same joint count, got {sorted(shapes)}")
+        parents = _check_parents(parents, shapes.pop()) if shapes else None
+    if titles is not None:
+        titles = list(titles)
+        if len(titles) != n:
+            raise ValueError(f"titles should have one entry per body ({n}), got {len(titles)}")
+
+    # Slot layout: equal-width slots wide enough for the widest body.
+    right, up, _ = basis
+    xs = [v @ right for v in bodies]
+    ys = [v @ up for v in bodies]
+    widths = [x.max() - x.min() for x in xs]
+    heights = [y.max() - y.min() for y in ys]
+    slot = max(max(widths), 0.35 * max(heights), 1e-6) * 1.15
+    ymin = min(y.min() for y in ys)
+    ymax = max(y.max() for y in ys)
+    span = max(ymax - ymin, 1e-6)
+    bottom = ymin - 0.03 * span
+    top = ymax + (0.10 if titles is not None else 0.03) * span
+    left, right_edge = -0.5 * slot, (n - 0.5) * slot
+
+    ax = _resolve_axes(ax_or_fig, (right_edge - left) / (top - bottom))
+
+    for i, v in enumerate(bodies):
+        offset = i * slot - 0.5 * (xs[i].max() + xs[i].min())
+        polys, rgb, proj = _shaded_triangles(v, faces, basis)
+        polys = polys.copy()
+        polys[..., 0] += offset
+        coll = PolyCollection(
+            polys,
+            facecolors=rgb,
+            edgecolors="none",
+            linewidths=0.0,
+            antialiased=False,  # no hairline seams between adjacent triangles
+            rasterized=True,  # keeps vector (PDF/SVG) output small
+            zorder=1,
+        )
+        ax.add_collection(coll, autolim=False)
+
+        if joints_list is not None and joints_list[i] is not None:
+            j = joints_list[i]
+            jp = np.stack([j @ right + offset, j @ up], axis=1)
+            child = np.nonzero(parents >= 0)[0]
+            if child.size:
+                segs = np.stack([jp[parents[child]], jp[child]], axis=1)
+                ax.add_collection(
+                    LineCollection(segs, colors=_SKELETON_COLOR, linewidths=1.5, zorder=3),
+                    autolim=False,
+                )
+            ax.scatter(jp[:, 0], jp[:, 1], s=9, c=_SKELETON_COLOR, zorder=4,
+                       edgecolors="white", linewidths=0.4)
+
+        if titles is not None:
+            ax.text(i * slot, ymax + 0.025 * span, str(titles[i]),
+                    ha="center", va="bottom", fontsize=9)
+
+    ax.set_xlim(left, right_edge)
+    ax.set_ylim(bottom, top)
+    # adjustable="box": keep these limits and shrink the axes box instead.
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_axis_off()
+    return ax
+
+
+def save_figure(fig, path, **savefig_kwargs) -> str:
+    """Save a figure atomically: never leaves a partial file at ``path``.
+
+    The figure is written to a hidden temporary file in the destination
+    folder and then moved onto ``path`` with :func:`os.replace` (atomic on
+    POSIX and Windows for the same filesystem).  On any error the temporary
+    file is removed and the exception re-raised.
+
+    Parameters
+    ----------
+    fig : matplotlib Figure or Axes
+        What to save (an Axes saves its figure).
+    path : str or os.PathLike
+        Destination; its extension picks the format (``.png`` if none).
+        The folder must exist.
+    **savefig_kwargs
+        Passed to :meth:`matplotlib.figure.Figure.savefig` (e.g. ``dpi``).
+
+    Returns
+    -------
+    str
+        The destination path.
+    """
+    from matplotlib.axes import Axes
+
+    if isinstance(fig, Axes):
+        fig = fig.figure
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    ext = os.path.splitext(path)[1].lstrip(".").lower()
+    fmt = savefig_kwargs.pop("format", None) or ext or "png"
+    tmp = os.path.join(folder, f".{os.path.basename(path)}.{uuid.uuid4().hex}.tmp")
+    # os.open with 0o666 lets the process umask set the final permissions
+    # (tempfile would create a 0600 file).
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fig.savefig(fh, format=fmt, **savefig_kwargs)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
