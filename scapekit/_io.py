@@ -31,6 +31,9 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes owner-only files
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -39,20 +42,26 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     return path
 
 
-def save_npz(path: str | os.PathLike, header: dict[str, Any], arrays: dict[str, np.ndarray]) -> Path:
-    """Save arrays and a JSON header as one ``.npz`` (deterministic bytes, atomic)."""
+def save_npz(path: str | os.PathLike, header: dict[str, Any], arrays: dict[str, np.ndarray],
+             *, compress: bool = True) -> Path:
+    """Save arrays and a JSON header as one ``.npz`` (deterministic bytes, atomic).
+
+    ``compress=False`` stores the arrays as they are: a bigger file that loads several times
+    faster (the morphable model uses it, since loading it must take under a second).
+    """
+    method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
     buffer = io.BytesIO()
     members = dict(arrays)
     members["header"] = np.frombuffer(
         json.dumps(header, sort_keys=True, separators=(",", ":")).encode(), dtype=np.uint8
     )
-    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as zf:
+    with zipfile.ZipFile(buffer, "w", compression=method) as zf:
         for key in sorted(members):
             member = io.BytesIO()
             np.lib.format.write_array(member, np.ascontiguousarray(members[key]), allow_pickle=False)
             info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, member.getvalue(), compresslevel=6)
+            info.compress_type = method
+            zf.writestr(info, member.getvalue())
     return atomic_write_bytes(path, buffer.getvalue())
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from scapekit.errors import BadInputError
 from scapekit.geometry import mvc
 from scapekit.geometry.mvc import mean_value_coordinates
 
@@ -173,6 +174,37 @@ def test_point_on_face_gives_barycentric(name, rng):
     np.testing.assert_allclose(coords, expected, rtol=0, atol=1e-9)
 
 
+@pytest.mark.parametrize("depth", [1e-5, 1e-8, 1e-11])
+def test_points_just_inside_the_surface(depth, rng):
+    """Close to a face or an edge the error stays below the distance to it.
+
+    (Evaluated as in the paper's pseudo-code, theta near pi and
+    sqrt(1 - c^2) near zero lose so many digits that such points can come
+    out tens of percent off.)
+    """
+    vertices, faces = cube()
+    rotation = _random_rotation(rng)
+    vertices = vertices @ rotation.T
+    # Points under the top face, a third of them under grid edges (x = 0.25).
+    points = np.column_stack([rng.uniform(-0.9, 0.9, (30, 2)), np.full(30, 1.0 - depth)])
+    points[:10, 0] = 0.25
+    points = points @ rotation.T
+
+    star_vertices, star_faces = star()
+    mesh = trimesh.Trimesh(star_vertices, star_faces, process=False)
+    chosen = rng.choice(len(star_faces), size=20, replace=False)
+    bary = rng.dirichlet([1.0, 1.0, 1.0], size=20)
+    bary[:10, 0] = 0.0  # on an edge
+    bary /= bary.sum(axis=1, keepdims=True)
+    star_points = np.einsum("pk,pkd->pd", bary, star_vertices[star_faces[chosen]])
+    star_points -= depth * mesh.face_normals[chosen]
+
+    for v, f, p in [(vertices, faces, points), (star_vertices, star_faces, star_points)]:
+        coords = mean_value_coordinates(v, f, p)
+        np.testing.assert_allclose(coords.sum(axis=1), 1.0, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(coords @ v, p, rtol=0, atol=2 * depth + RTOL)
+
+
 def test_mixed_special_and_general_points_match_single_calls(rng, monkeypatch):
     """Blocking does not change results, also when special cases mix in."""
     vertices, faces = star()
@@ -255,13 +287,31 @@ def _bad_inputs():
     negative[3, 2] = -1
     n = len(vertices)
     return [
-        ((vertices[:, :2], faces, points), rf"vertices should be an \(n_verts, 3\) float array, got shape \({n}, 2\)"),
-        ((vertices, faces[:, :2], points), r"faces should be an \(n_faces, 3\) integer array, got shape"),
-        ((vertices, faces.astype(float), points), r"faces should be an \(n_faces, 3\) integer array, got dtype float64"),
-        ((vertices, faces, points[:, :2]), r"points should be an \(n_points, 3\) float array, got shape \(2, 2\)"),
+        (
+            (vertices[:, :2], faces, points),
+            rf"vertices should be an \(n_verts, 3\) float array, got shape \({n}, 2\)",
+        ),
+        (
+            (vertices, faces[:, :2], points),
+            r"faces should be an \(n_faces, 3\) integer array, got shape",
+        ),
+        (
+            (vertices, faces.astype(float), points),
+            r"faces should be an \(n_faces, 3\) integer array, got dtype float64",
+        ),
+        (
+            (vertices, faces, points[:, :2]),
+            r"points should be an \(n_points, 3\) float array, got shape \(2, 2\)",
+        ),
         ((vertices, faces, points[0]), r"points.reshape\(1, 3\)"),
-        ((vertices.astype(str), faces, points), r"vertices should be an \(n_verts, 3\) float array, got dtype"),
-        ((vertices, past_end, points), rf"faces index past the vertex array \(max index {n + 22}, {n} vertices\)"),
+        (
+            (vertices.astype(str), faces, points),
+            r"vertices should be an \(n_verts, 3\) float array, got dtype",
+        ),
+        (
+            (vertices, past_end, points),
+            rf"faces index past the vertex array \(max index {n + 22}, {n} vertices\)",
+        ),
         ((vertices, negative, points), r"faces contain a negative index \(-1\)"),
         ((nan_vertices, faces, points), r"vertices contain non-finite coordinates \(row 4\)"),
         ((vertices, faces, inf_points), r"points contain non-finite coordinates \(row 1\)"),
@@ -271,8 +321,9 @@ def _bad_inputs():
 
 @pytest.mark.parametrize("args, message", _bad_inputs())
 def test_bad_input_raises_readable_error(args, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ValueError, match=message) as info:
         mean_value_coordinates(*args)
+    assert isinstance(info.value, BadInputError)  # the project's user-error class
 
 
 @pytest.mark.parametrize("eps", [0.0, -1e-9, np.nan, "small"])

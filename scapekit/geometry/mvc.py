@@ -13,7 +13,11 @@ coordinates ``m^j`` of a joint ``j`` are known on the template mesh, the joint
 of any reshaped body is ``b_j = sum_i m^j(v_i) v_i`` (Feng et al., eq. 4).
 """
 
+from __future__ import annotations
+
 import numpy as np
+
+from ..errors import BadInputError
 
 __all__ = ["mean_value_coordinates"]
 
@@ -67,9 +71,10 @@ def mean_value_coordinates(vertices, faces, points, *, eps=1e-12):
 
     Raises
     ------
-    ValueError
-        If an input has the wrong shape or type, holds non-finite values, or
-        if ``faces`` index outside ``vertices``.
+    scapekit.errors.BadInputError
+        A ``ValueError``: an input has the wrong shape or type, holds
+        non-finite values, ``faces`` index outside ``vertices``, or the
+        weights of a point sum to zero (degenerate or open mesh).
 
     Notes
     -----
@@ -268,7 +273,7 @@ def _block_coordinates(corners, normals, faces, n_verts, x, eps):
     bad = general & ~(np.isfinite(total) & (total != 0.0))
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise ValueError(
+        raise BadInputError(
             f"mean-value weights of point {tuple(x[k])} summed to zero; "
             "is the mesh closed and free of degenerate triangles?"
         )
@@ -295,21 +300,21 @@ def _validate(vertices, faces, points, eps):
 
     faces_in = np.asarray(faces)
     if faces_in.dtype.kind not in "iu":
-        raise ValueError(
+        raise BadInputError(
             f"faces should be an (n_faces, 3) integer array, got dtype {faces_in.dtype}"
         )
     if faces_in.ndim != 2 or faces_in.shape[1] != 3:
-        raise ValueError(
+        raise BadInputError(
             f"faces should be an (n_faces, 3) integer array, got shape {faces_in.shape}"
         )
     if faces_in.shape[0] == 0:
-        raise ValueError("faces is empty; a closed mesh needs at least 4 triangles")
+        raise BadInputError("faces is empty; a closed mesh needs at least 4 triangles")
     if vertices.shape[0] == 0:
-        raise ValueError("vertices is empty; a closed mesh needs at least 4 vertices")
+        raise BadInputError("vertices is empty; a closed mesh needs at least 4 vertices")
     if faces_in.min() < 0:
-        raise ValueError(f"faces contain a negative index ({faces_in.min()})")
+        raise BadInputError(f"faces contain a negative index ({faces_in.min()})")
     if faces_in.max() >= vertices.shape[0]:
-        raise ValueError(
+        raise BadInputError(
             f"faces index past the vertex array (max index {faces_in.max()}, "
             f"{vertices.shape[0]} vertices)"
         )
@@ -317,9 +322,9 @@ def _validate(vertices, faces, points, eps):
     try:
         eps = float(eps)
     except (TypeError, ValueError):
-        raise ValueError(f"eps should be a positive number, got {eps!r}") from None
+        raise BadInputError(f"eps should be a positive number, got {eps!r}") from None
     if not (np.isfinite(eps) and eps > 0):
-        raise ValueError(f"eps should be a positive number, got {eps!r}")
+        raise BadInputError(f"eps should be a positive number, got {eps!r}")
 
     return vertices, faces_in.astype(np.intp, copy=False), points, eps
 
@@ -328,18 +333,18 @@ def _float_array(array, name, axis):
     """Convert to a finite (n, 3) float64 array or raise a readable error."""
     arr = np.asarray(array)
     if arr.dtype.kind not in "iuf":
-        raise ValueError(
+        raise BadInputError(
             f"{name} should be an ({axis}, 3) float array, got dtype {arr.dtype}"
         )
     if arr.ndim != 2 or arr.shape[1] != 3:
         hint = ""
         if arr.shape == (3,):
             hint = f"; for a single point pass {name}.reshape(1, 3)"
-        raise ValueError(
+        raise BadInputError(
             f"{name} should be an ({axis}, 3) float array, got shape {arr.shape}{hint}"
         )
     arr = arr.astype(np.float64, copy=False)
     if not np.all(np.isfinite(arr)):
         bad = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])
-        raise ValueError(f"{name} contain non-finite coordinates (row {bad})")
+        raise BadInputError(f"{name} contain non-finite coordinates (row {bad})")
     return arr

@@ -56,17 +56,26 @@ def forward_kinematics(local_rotations, rest_frames, heads, parents):
     posed_heads : (n_joints, 3) array
     """
     delta = rest_frames @ local_rotations @ jnp.swapaxes(rest_frames, -1, -2)
-    rotations, translations, posed = [], [], []
+    parents = np.asarray(parents)
+    # Walk the tree one depth level at a time (all bones of a level at once): ~10 levels
+    # instead of 53 sequential steps keeps the jitted graph, and its compile time, small.
+    rotations = delta
+    posed = heads
+    for level in _levels(parents)[1:]:
+        p = parents[level]
+        rotations = rotations.at[level].set(rotations[p] @ delta[level])
+        moved = jnp.einsum("jab,jb->ja", rotations[p], heads[level] - heads[p]) + posed[p]
+        posed = posed.at[level].set(moved)
+    translations = posed - jnp.einsum("jab,jb->ja", rotations, heads)
+    return rotations, translations, posed
+
+
+def _levels(parents):
+    """Joint indices grouped by depth in the tree (roots first)."""
+    depth = np.zeros(len(parents), dtype=int)
     for j, p in enumerate(parents):
-        if p < 0:
-            R, h = delta[j], heads[j]
-        else:
-            R = rotations[p] @ delta[j]
-            h = rotations[p] @ heads[j] + translations[p]
-        rotations.append(R)
-        translations.append(h - R @ heads[j])
-        posed.append(h)
-    return jnp.stack(rotations), jnp.stack(translations), jnp.stack(posed)
+        depth[j] = 0 if p < 0 else depth[p] + 1
+    return [np.flatnonzero(depth == d) for d in range(depth.max() + 1)]
 
 
 class MorphableModel(eqx.Module):

@@ -157,7 +157,7 @@ class ShapeModel:
         """Write the model to one ``.npz`` (atomic)."""
         header = {"stage": "model", "schema_version": SCHEMA_VERSION, "skeleton": self.skeleton,
                   "bone_names": list(self.bone_names), "info": self.info}
-        return save_npz(path, header, {k: getattr(self, k) for k in self._ARRAYS})
+        return save_npz(path, header, {k: getattr(self, k) for k in self._ARRAYS}, compress=False)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ShapeModel":
