@@ -316,6 +316,7 @@ def _bad_inputs():
         ((nan_vertices, faces, points), r"vertices contain non-finite coordinates \(row 4\)"),
         ((vertices, faces, inf_points), r"points contain non-finite coordinates \(row 1\)"),
         ((vertices, faces[:0], points), r"faces is empty"),
+        (([[0.0, 0.0, 0.0], [1.0, 0.0]], faces, points), r"could not make an array of it"),
     ]
 
 

@@ -2,8 +2,8 @@
 
 Mean-value coordinates (MVC) express a point ``x`` as an affine combination
 of the vertices of a closed triangle mesh, ``x = sum_i m_i v_i`` with
-``sum_i m_i = 1``. They are smooth, defined everywhere in space, and reproduce
-linear functions exactly. This module implements the robust pseudo-code of
+``sum_i m_i = 1``. They are defined everywhere in space, smooth away from the
+surface, and reproduce linear functions exactly. This module implements the robust pseudo-code of
 
     Tao Ju, Scott Schaefer and Joe Warren. "Mean value coordinates for closed
     triangular meshes." ACM Transactions on Graphics 24(3), 2005.
@@ -61,7 +61,8 @@ def mean_value_coordinates(vertices, faces, points, *, eps=1e-12):
         ``eps * diag`` to a vertex (``diag`` is the length of the mesh's
         bounding-box diagonal) gets weight 1 on that vertex; a point whose
         half angle sum ``h`` satisfies ``pi - h < eps`` for a triangle lies on
-        that triangle and gets its barycentric coordinates.
+        that triangle and gets its barycentric coordinates; a triangle with
+        some ``|s_i| <= eps`` is skipped (the point is in its plane, off it).
 
     Returns
     -------
@@ -298,7 +299,12 @@ def _validate(vertices, faces, points, eps):
     vertices = _float_array(vertices, "vertices", "n_verts")
     points = _float_array(points, "points", "n_points")
 
-    faces_in = np.asarray(faces)
+    try:
+        faces_in = np.asarray(faces)
+    except (TypeError, ValueError):
+        raise BadInputError(
+            "faces should be an (n_faces, 3) integer array; could not make an array of it"
+        ) from None
     if faces_in.dtype.kind not in "iu":
         raise BadInputError(
             f"faces should be an (n_faces, 3) integer array, got dtype {faces_in.dtype}"
@@ -331,7 +337,12 @@ def _validate(vertices, faces, points, eps):
 
 def _float_array(array, name, axis):
     """Convert to a finite (n, 3) float64 array or raise a readable error."""
-    arr = np.asarray(array)
+    try:
+        arr = np.asarray(array)
+    except (TypeError, ValueError):
+        raise BadInputError(
+            f"{name} should be an ({axis}, 3) float array; could not make an array of it"
+        ) from None
     if arr.dtype.kind not in "iuf":
         raise BadInputError(
             f"{name} should be an ({axis}, 3) float array, got dtype {arr.dtype}"

@@ -28,7 +28,7 @@ def axis_angle_to_matrix(axis_angle: Float[Array, "... 3"]) -> Float[Array, "...
     x, y, z = axis_angle[..., 0], axis_angle[..., 1], axis_angle[..., 2]
     zero = jnp.zeros_like(x)
     K = jnp.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1).reshape(axis_angle.shape[:-1] + (3, 3))
-    eye = jnp.eye(3, dtype=axis_angle.dtype)
+    eye = jnp.broadcast_to(jnp.eye(3, dtype=axis_angle.dtype), K.shape)
     return eye + a * K + b * (K @ K)
 
 
