@@ -171,6 +171,9 @@ print(f"‖S_k − I‖: median {np.median(stretch):.3f}, 99th percentile {np.pe
 # features of every body, PCA, the fewest components that explain 99.8 % of the variance,
 # the Poisson solves for V̄ and each B_c, and the MVC joints. It returns an immutable
 # `ShapeModel`.
+#
+# On the right, the variance left unexplained: with enough bodies it shows a knee where the
+# real modes of body shape end and the small, noisy ones begin.
 
 # %%
 model = build_model(database)
@@ -182,13 +185,20 @@ print("timings:", ", ".join(f"{k.removesuffix('_s')} {v:.2f} s" for k, v in info
 print(f"basis B_c: {model.basis.shape}")
 
 ratio = model.explained_variance_ratio
-fig, ax = plt.subplots(figsize=(6, 3.5))
-ax.plot(np.arange(1, len(ratio) + 1), 100 * ratio, marker=".", lw=1)
-ax.axhline(100 * info["explained_threshold"], color="grey", ls="--", lw=0.8)
-ax.axvline(model.n_components, color="tab:red", lw=0.8, label=f"{model.n_components} components kept")
-ax.set(xlabel="number of components", ylabel="cumulative explained variance (%)",
-       title=f"PCA of deformation gradients ({database.n_bodies} bodies)")
-ax.legend(loc="lower right")
+ranks = np.arange(1, len(ratio) + 1)
+fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.5))
+left.plot(ranks, 100 * ratio, marker=".", lw=1)
+left.set(ylabel="cumulative explained variance (%)")
+# The tail is easier to read as what is left unexplained, on a log scale.
+right.semilogy(ranks[:-1], 100 * (1 - ratio[:-1]), marker=".", lw=1)
+right.set(ylabel="unexplained variance (%)")
+for ax, threshold in ((left, 100 * info["explained_threshold"]),
+                      (right, 100 * (1 - info["explained_threshold"]))):
+    ax.axhline(threshold, color="grey", ls="--", lw=0.8)
+    ax.axvline(model.n_components, color="tab:red", lw=0.8, label=f"{model.n_components} components kept")
+    ax.set(xlabel="number of components")
+left.legend(loc="lower right")
+fig.suptitle(f"PCA of deformation gradients ({database.n_bodies} bodies)")
 plt.show()
 
 # %% [markdown]
@@ -314,7 +324,7 @@ shape_sliders[1].value = -1.5
 beta = current_beta()
 shown = viewer.geometry.attributes["position"].array
 print(f"β = {np.round(beta[:4], 2)}: buffer matches V'(β) within "
-      f"{1e3 * np.abs(shown - model.body(beta)).max():.3f} mm")
+      f"{1e3 * np.abs(shown - model.body(beta)).max():.1e} mm (float32 buffer)")
 assert np.allclose(shown, model.body(beta), atol=1e-5)
 
 tic = time.perf_counter()
@@ -357,7 +367,7 @@ for sigma in (-2.0, -1.0, 0.0, 1.0, 2.0):
     vertices, joints = posed(pose, jnp.asarray(beta, jnp.float32))
     lineup.append(np.asarray(vertices))
     lineup_joints.append(np.asarray(joints))
-    lineup_titles.append(f"β0 = {sigma:+.0f}σ")
+    lineup_titles.append(f"β0 = {sigma:g}σ")
 fig, ax = plt.subplots(figsize=(13, 3.5))
 plot_bodies(ax, lineup, model.faces, joints_list=lineup_joints, parents=model.parents,
             titles=lineup_titles)
