@@ -184,7 +184,7 @@ print(f"{info['n_components']} components explain {100 * info['explained']:.2f} 
 print("timings:", ", ".join(f"{k.removesuffix('_s')} {v:.2f} s" for k, v in info["timings"].items()))
 print(f"basis B_c: {model.basis.shape}")
 
-ratio = model.explained_variance_ratio
+ratio = model.cumulative_explained_variance
 ranks = np.arange(1, len(ratio) + 1)
 fig, (left, right) = plt.subplots(1, 2, figsize=(11, 3.5))
 left.plot(ranks, 100 * ratio, marker=".", lw=1)

@@ -222,6 +222,24 @@ class Template:
     def n_faces(self) -> int:
         return len(self.faces)
 
+    def pose_axis_angles(self, pose: str = "t-pose", skeleton: str = "game_engine") -> np.ndarray:
+        """A named pose as the (n_joints, 3) axis-angle array the JAX model takes.
+
+        Each bone's XYZ Euler angles (Blender's convention, in the bone's rest frame) become
+        a rotation vector; bones the pose does not list stay at rest.
+        """
+        from scipy.spatial.transform import Rotation
+
+        if pose not in self.poses:
+            raise KeyError(f"no pose {pose!r}; choose one of {', '.join(self.poses)}")
+        rig = self.skeleton(skeleton)
+        if self.poses[pose]["skeleton"] != skeleton:
+            raise KeyError(f"pose {pose!r} is for skeleton {self.poses[pose]['skeleton']!r}")
+        out = np.zeros((rig.n_joints, 3))
+        for bone, angles in self.poses[pose]["bone_rotations_euler_xyz"].items():
+            out[rig.index(bone)] = Rotation.from_matrix(euler_xyz_matrix(angles)).as_rotvec()
+        return out
+
     def skeleton(self, name: str = "game_engine") -> Skeleton:
         try:
             return self.skeletons[name]

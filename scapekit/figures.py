@@ -12,11 +12,23 @@ import numpy as np
 from .viz import plot_bodies, save_figure
 
 
-def database_picture(database, faces, path, *, n_show=6, parents=None, caption=None):
+def _display_parents(parents, bone_names=None):
+    """Parents for drawing: bones hanging off a floor-level ``Root`` are drawn as roots."""
+    parents = np.asarray(parents).copy()
+    if bone_names is not None and "Root" in bone_names:
+        root = list(bone_names).index("Root")
+        parents[parents == root] = -1
+    return parents
+
+
+def database_picture(database, faces, path, *, n_show=6, parents=None, caption=None,
+                     bone_names=None):
     """A row of database bodies with their ground-truth skeletons (front view)."""
     n = min(n_show, database.n_bodies)
     joints = None if database.joints is None else list(database.joints[:n])
     titles = [_describe(database, i) for i in range(n)]
+    if parents is not None:
+        parents = _display_parents(parents, bone_names)
     ax = plot_bodies(None, list(database.vertices[:n]), faces, joints_list=joints,
                      parents=parents, view="front", titles=titles)
     ax.figure.subplots_adjust(top=0.80)
@@ -48,7 +60,7 @@ def morphing_picture(model, path, *, component=0, steps=(-2.5, 0.0, 2.5)):
     for k, view in enumerate(("front", "side")):
         ax = fig.add_subplot(1, 2, k + 1)
         plot_bodies(ax, list(bodies), model.faces, joints_list=list(joints),
-                    parents=model.parents, view=view,
+                    parents=_display_parents(model.parents, model.bone_names), view=view,
                     titles=[f"β{component + 1} = {s:+.1f}σ" for s in steps])
     fig.suptitle(f"Skeleton morphing with shape (eq. 4): component {component + 1}")
     return save_figure(fig, path, dpi=110)
@@ -58,7 +70,7 @@ def variance_picture(model, path):
     """Cumulative explained variance of deformation-gradient PCA, with the chosen count."""
     from matplotlib.figure import Figure
 
-    ratio = model.explained_variance_ratio
+    ratio = model.cumulative_explained_variance
     fig = Figure(figsize=(6, 4))
     ax = fig.add_subplot(1, 1, 1)
     k = np.arange(1, len(ratio) + 1)
@@ -84,7 +96,8 @@ def write_model_pictures(model, database, folder):
                f"(seed {database.seed}) with their ground-truth joints")
     return [
         Path(database_picture(database, model.faces, folder / "database.png",
-                              parents=model.parents, caption=caption)),
+                              parents=model.parents, caption=caption,
+                              bone_names=model.bone_names)),
         Path(variance_picture(model, folder / "explained_variance.png")),
         Path(morphing_picture(model, folder / "skeleton_morphing.png")),
     ]

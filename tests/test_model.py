@@ -24,15 +24,15 @@ def test_full_rank_pca_reproduces_its_training_set(model, database, template):
 
 def test_components_are_ordered_and_explain_everything(model):
     assert np.all(np.diff(model.variances) <= 0)
-    assert model.explained_variance_ratio[-1] == pytest.approx(1.0)
+    assert model.cumulative_explained_variance[-1] == pytest.approx(1.0)
     assert model.n_components == len(model.variances)  # explained=1.0 keeps every rank
 
 
 def test_fewer_components_by_explained_variance(database, template):
     small = build_model(database, template=template, explained=0.9)
     assert small.n_components < database.n_bodies - 1
-    assert small.explained_variance_ratio[small.n_components - 1] >= 0.9
-    assert small.explained_variance_ratio[small.n_components - 2] < 0.9
+    assert small.cumulative_explained_variance[small.n_components - 1] >= 0.9
+    assert small.cumulative_explained_variance[small.n_components - 2] < 0.9
 
 
 def test_mvc_give_the_template_joints_exactly(model, template):

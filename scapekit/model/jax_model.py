@@ -82,6 +82,10 @@ class MorphableModel(eqx.Module):
     """M(θ, β) = T(θ, V'(β)) (eq. 3), with the skeleton morphing with β (eq. 4).
 
     Build it from a :class:`~scapekit.model.ShapeModel` with ``shape_model.to_jax()``.
+    It is a pytree of arrays, so jit it with equinox (``jax.jit`` cannot hash its arrays)::
+
+        evaluate = eqx.filter_jit(model.to_jax())
+        vertices, joints = evaluate(pose, betas)
     """
 
     mean_vertices: Float[Array, "n_verts 3"]

@@ -91,7 +91,7 @@ class ShapeModel:
         return len(self.bone_names)
 
     @property
-    def explained_variance_ratio(self) -> np.ndarray:
+    def cumulative_explained_variance(self) -> np.ndarray:
         """Cumulative fraction of deformation-gradient variance explained by k components."""
         return np.cumsum(self.variances) / np.sum(self.variances)
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import PoissonReconstruction, deformation_gradients, triangle_areas
+from ..geometry import PoissonReconstruction, triangle_areas, triangle_frames
 
 __all__ = ["shape_features", "pca", "choose_components", "poisson_basis"]
 
@@ -38,11 +38,15 @@ def shape_features(template_vertices, faces, bodies, *, batch=64):
     -------
     (n_bodies, 9 * n_faces) float32 array
     """
-    weight = np.sqrt(triangle_areas(template_vertices, faces))[:, None, None]
+    weight = np.sqrt(triangle_areas(template_vertices, faces))[:, None, None].astype(np.float32)
+    inverse = np.linalg.inv(triangle_frames(template_vertices, faces)).astype(np.float32)
+    eye = np.eye(3, dtype=np.float32)
     out = np.empty((len(bodies), 9 * len(faces)), dtype=np.float32)
     for start in range(0, len(bodies), batch):
-        S = deformation_gradients(template_vertices, bodies[start:start + batch], faces)
-        out[start:start + batch] = ((S - np.eye(3)) * weight).reshape(len(S), -1)
+        # float32 halves the memory traffic; S − I is stored in float32 anyway.
+        frames = triangle_frames(np.asarray(bodies[start:start + batch], dtype=np.float32), faces)
+        S = frames @ inverse
+        out[start:start + batch] = ((S - eye) * weight).reshape(len(S), -1)
     return out
 
 
