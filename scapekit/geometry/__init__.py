@@ -15,3 +15,4 @@ from .skinning import linear_blend_skinning as linear_blend_skinning
 from .triangles import triangle_areas as triangle_areas
 from .triangles import triangle_frames as triangle_frames
 from .triangles import triangle_normals as triangle_normals
+from .triangles import vertex_normals as vertex_normals

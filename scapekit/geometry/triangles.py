@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["triangle_areas", "triangle_normals", "triangle_frames"]
+__all__ = ["triangle_areas", "triangle_normals", "triangle_frames", "vertex_normals"]
 
 
 def _edges(vertices, faces):
@@ -58,3 +58,25 @@ def triangle_frames(vertices, faces):
     n = np.cross(e1, e2)
     n = n / np.sqrt(np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300))
     return np.stack([e1, e2, n], axis=-1)
+
+
+def vertex_normals(vertices, faces):
+    """Unit vertex normals: area-weighted sums of the adjacent face normals.
+
+    Parameters
+    ----------
+    vertices : (n_verts, 3) float array
+    faces : (n_faces, 3) int array
+
+    Returns
+    -------
+    (n_verts, 3) float array
+        Zero for vertices no face touches.
+    """
+    v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
+    n = np.cross(v1 - v0, v2 - v0)  # length = 2 × area: area weighting for free
+    out = np.zeros_like(vertices, dtype=np.float64)
+    for k in range(3):
+        np.add.at(out, faces[:, k], n)
+    length = np.linalg.norm(out, axis=1, keepdims=True)
+    return np.divide(out, length, out=np.zeros_like(out), where=length > 0)

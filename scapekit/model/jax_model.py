@@ -57,25 +57,28 @@ def forward_kinematics(local_rotations, rest_frames, heads, parents):
     """
     delta = rest_frames @ local_rotations @ jnp.swapaxes(rest_frames, -1, -2)
     parents = np.asarray(parents)
-    # Walk the tree one depth level at a time (all bones of a level at once): ~10 levels
-    # instead of 53 sequential steps keeps the jitted graph, and its compile time, small.
-    rotations = delta
-    posed = heads
-    for level in _levels(parents)[1:]:
-        p = parents[level]
-        rotations = rotations.at[level].set(rotations[p] @ delta[level])
-        moved = jnp.einsum("jab,jb->ja", rotations[p], heads[level] - heads[p]) + posed[p]
-        posed = posed.at[level].set(moved)
+    # Walk the tree one depth level at a time: every bone of a level at once. Each level is a
+    # full-size gather + select (no scatter), which keeps the jitted graph — and its compile
+    # time — small: ~10 levels instead of 53 sequential steps.
+    safe_parent = np.where(parents < 0, 0, parents)
+    depth = _depths(parents)
+    offsets = heads - heads[safe_parent]
+    rotations, posed = delta, heads
+    for d in range(1, int(depth.max()) + 1):
+        at_level = jnp.asarray(depth == d)
+        R_p = rotations[safe_parent]
+        rotations = jnp.where(at_level[:, None, None], R_p @ delta, rotations)
+        moved = jnp.einsum("jab,jb->ja", R_p, offsets) + posed[safe_parent]
+        posed = jnp.where(at_level[:, None], moved, posed)
     translations = posed - jnp.einsum("jab,jb->ja", rotations, heads)
     return rotations, translations, posed
 
 
-def _levels(parents):
-    """Joint indices grouped by depth in the tree (roots first)."""
+def _depths(parents):
     depth = np.zeros(len(parents), dtype=int)
     for j, p in enumerate(parents):
         depth[j] = 0 if p < 0 else depth[p] + 1
-    return [np.flatnonzero(depth == d) for d in range(depth.max() + 1)]
+    return depth
 
 
 class MorphableModel(eqx.Module):

@@ -1,0 +1,8 @@
+"""Export: the avatar as a binary glTF 2.0 file (skinned mesh, skeleton, animations).
+
+:func:`write_glb` writes one ``.glb`` that game engines and viewers load as a rigged
+character; :func:`read_glb_skin` reads its mesh, skeleton and skin back for checking.
+"""
+
+from ._gltf import read_glb_skin as read_glb_skin
+from ._gltf import write_glb as write_glb

@@ -1,0 +1,213 @@
+"""Eq. 5 in JAX: the pose step (optimistix Levenberg–Marquardt) and the shape step.
+
+Unknowns, one pytree (a dict of arrays):
+
+- ``rotation`` (3,), ``translation`` (3,), ``log_scale`` (): the global similarity
+  p ↦ s·R·p + t placing the model on the scan;
+- ``pose`` (n_pose_bones, 3): axis-angle rotation of each posable bone in its rest frame
+  (fingers and the floor-level Root stay at rest; the global rotation plays the Root's role);
+- ``betas`` (n_components,): shape, in standard deviations.
+
+The residual of a pair (a, z) with normal n and weight w is, divided by the data scale σ,
+``w·[n·(p_a − z), μ·(p_a − z)]``: point-to-plane, which lets the surfaces slide and converges
+in few rounds, plus a small point-to-point part μ that keeps flat regions well posed. That is
+eq. 5 over the pair set C of :mod:`~scapekit.fit.correspondences`. Priors are residuals too:
+θ/σ_θ, β (already in standard deviations: the PCA variances are the prior), log(s)/σ_s.
+
+As the paper does, θ and β are solved separately, in alternation:
+
+- :func:`solve_pose` (θ and the global transform, β fixed) is nonlinear; optimistix's
+  Levenberg–Marquardt solves it. β fixed means the rest-pose body is fixed, so the residual
+  only skins the paired vertices (each with its ≤ 6 bone weights): cheap to differentiate.
+- :func:`solve_shape` (β and the translation, θ fixed) is *linear*: bone rotations do not
+  depend on β, the rest body and the joints are affine in β, so every posed vertex is affine
+  in β. We form that affine map exactly and solve the regularised least squares with lineax
+  in one step (a Gauss–Newton iteration would land on the same point).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import optimistix as optx
+
+from ..model.jax_model import MorphableModel, axis_angle_to_matrix, forward_kinematics
+
+__all__ = ["FitWeights", "POSE_BONES", "initial_params", "posed_model", "solve_pose", "solve_shape",
+           "sparse_weights"]
+
+#: Bones the fit poses (game_engine names). Fingers stay at rest: a scan rarely resolves them.
+#: The pelvis is left out because it carries everything but the skinless Root, so its rotation
+#: and the global rotation would be the same unknown twice.
+POSE_BONES = (
+    "spine_01", "spine_02", "spine_03", "neck_01", "head",
+    "clavicle_l", "upperarm_l", "lowerarm_l", "hand_l",
+    "clavicle_r", "upperarm_r", "lowerarm_r", "hand_r",
+    "thigh_l", "calf_l", "foot_l", "ball_l",
+    "thigh_r", "calf_r", "foot_r", "ball_r",
+)
+
+
+@dataclass(frozen=True)
+class FitWeights:
+    """Scales of the terms of eq. 5 (every residual is divided by its scale).
+
+    data : metres — expected distance of a good pair.
+    point : μ, weight of the point-to-point part of a pair residual.
+    pose : radians — θ prior scale (larger = freer joints).
+    scale : log-units — global scale prior.
+    betas : standard deviations — β prior scale (1 = the PCA variances).
+    """
+
+    data: float = 0.004
+    point: float = 0.3
+    pose: float = 0.6
+    scale: float = 0.05
+    betas: float = 1.0
+
+
+def sparse_weights(weights, k=None):
+    """(index, value) of each vertex's non-zero skin weights, padded to the row maximum.
+
+    Exact (no truncation): LBS with these equals LBS with the dense matrix.
+    """
+    weights = np.asarray(weights)
+    k = k or int((weights > 0).sum(axis=1).max())
+    index = np.argsort(-weights, axis=1)[:, :k]
+    value = np.take_along_axis(weights, index, axis=1)
+    return index.astype(np.int32), value
+
+
+def initial_params(model: MorphableModel, n_pose: int, *, yaw=0.0, translation=(0.0, 0.0, 0.0),
+                   scale=1.0, pose=None, dtype=jnp.float32):
+    """A starting point: rest pose, mean shape, a rotation about the vertical by ``yaw``."""
+    return {
+        "rotation": jnp.asarray([0.0, yaw, 0.0], dtype),
+        "translation": jnp.asarray(translation, dtype),
+        "log_scale": jnp.asarray(np.log(scale), dtype),
+        "pose": jnp.zeros((n_pose, 3), dtype) if pose is None else jnp.asarray(pose, dtype),
+        "betas": jnp.zeros(model.n_components, dtype),
+    }
+
+
+def _bones(model, pose_index, pose, joints):
+    local = axis_angle_to_matrix(jnp.zeros((model.n_joints, 3), pose.dtype).at[pose_index].set(pose))
+    return forward_kinematics(local, model.rest_frames, joints, model.parents), local
+
+
+def _place(params, x):
+    G = axis_angle_to_matrix(params["rotation"])
+    return jnp.exp(params["log_scale"]) * x @ G.T + params["translation"]
+
+
+@eqx.filter_jit
+def posed_model(model: MorphableModel, pose_index, params):
+    """All posed, globally placed model vertices and joints: M(θ, β) on the scan."""
+    betas = params["betas"]
+    rest = model.mean_vertices + jnp.tensordot(betas, model.basis, axes=1)
+    joints = model.mean_joints + jnp.tensordot(betas, model.joint_basis, axes=1)
+    (R, t, posed_joints), _ = _bones(model, pose_index, params["pose"], joints)
+    transforms = jnp.concatenate([R, t[:, :, None]], axis=2)
+    blended = jnp.tensordot(model.weights, transforms, axes=1)
+    posed = jnp.einsum("vij,vj->vi", blended[:, :, :3], rest) + blended[:, :, 3]
+    return _place(params, posed), _place(params, posed_joints)
+
+
+def _pair_residuals(p, pairs, w):
+    _, target, normal, weight = pairs
+    d = p - target
+    scale = weight / w.data
+    return jnp.concatenate([scale * jnp.sum(normal * d, axis=1), ((scale * w.point)[:, None] * d).ravel()])
+
+
+def _pose_residuals(y, args):
+    model, pose_index, fixed, rest, joints, weights_rows, pairs, w = args
+    params = {**fixed, **y}
+    (R, t, _), _ = _bones(model, pose_index, params["pose"], joints)
+    # LBS of the paired vertices only: one (n_pairs, n_joints) @ (n_joints, 12) product, which
+    # stays a BLAS matmul under forward-mode differentiation (gathers of R per vertex do not).
+    transforms = jnp.concatenate([R.reshape(-1, 9), t], axis=1)
+    blended = weights_rows @ transforms
+    p = jnp.einsum("nab,nb->na", blended[:, :9].reshape(-1, 3, 3), rest) + blended[:, 9:]
+    p = _place(params, p)
+    priors = [params["pose"].ravel() / w.pose, jnp.atleast_1d(params["log_scale"]) / w.scale]
+    return jnp.concatenate([_pair_residuals(p, pairs, w)] + priors)
+
+
+@eqx.filter_jit
+def solve_pose(model: MorphableModel, pose_index, params, pairs, w_sparse, weights: FitWeights,
+               max_steps: int = 5):
+    """Pose step of eq. 5: global transform and θ with β fixed (Levenberg–Marquardt).
+
+    Returns the updated parameters and the number of LM steps taken.
+    """
+    index = pairs[0]
+    betas = params["betas"]
+    rest = model.mean_vertices[index] + jnp.tensordot(betas, model.basis[:, index], axes=1)
+    joints = model.mean_joints + jnp.tensordot(betas, model.joint_basis, axes=1)
+    keys = ("rotation", "translation", "log_scale", "pose")
+    y0 = {k: params[k] for k in keys}
+    fixed = {k: v for k, v in params.items() if k not in keys}
+    args = (model, pose_index, fixed, rest, joints, model.weights[index], pairs, weights)
+    sol = optx.least_squares(_pose_residuals, optx.LevenbergMarquardt(rtol=1e-5, atol=1e-7), y0,
+                             args=args, max_steps=max_steps, throw=False)
+    return {**params, **sol.value}, sol.stats["num_steps"]
+
+
+@eqx.filter_jit
+def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weights: FitWeights):
+    """Shape step of eq. 5: β and the translation with θ fixed — a linear least squares.
+
+    For fixed θ the bone rotations R_l are fixed, V'(β) = V̄ + Bβ and the joints
+    h(β) = h̄ + Hβ are affine, and so are the posed heads h'(β) and the bone translations
+    t_l(β) = h'_l(β) − R_l h_l(β). A posed vertex is then p(β) = s·G·q(β) + T with
+    q(β) = Σ_l w_l (R_l v(β) + t_l(β)) affine in β: we build its matrix exactly and solve the
+    normal equations of the weighted residuals plus the prior with lineax (Cholesky).
+    """
+    index = pairs[0]
+    betas = params["betas"]
+    w_index, w_value = w_sparse[0][index], w_sparse[1][index]
+    joints = model.mean_joints + jnp.tensordot(betas, model.joint_basis, axes=1)
+    (R, _, _), local = _bones(model, pose_index, params["pose"], joints)
+    G = axis_angle_to_matrix(params["rotation"])
+    s = jnp.exp(params["log_scale"])
+
+    # Per paired vertex, the blend of its bones' rotations: q(β) = M v(β) + Σ_l w_l t_l(β).
+    M = jnp.sum(w_value[:, :, None, None] * R[w_index], axis=1)              # (N, 3, 3)
+    v0 = model.mean_vertices[index]
+
+    def bone_t(h):  # bone translations for joints h, rotations fixed: affine in h
+        return forward_kinematics(local, model.rest_frames, h, model.parents)[1]
+
+    t0 = bone_t(model.mean_joints)
+    dt = jax.vmap(bone_t)(model.mean_joints[None] + model.joint_basis) - t0[None]   # (K, J, 3)
+    q0 = jnp.einsum("nab,nb->na", M, v0) + jnp.sum(w_value[:, :, None] * t0[w_index], axis=1)
+    Q = (jnp.einsum("nab,cnb->cna", M, model.basis[:, index])
+         + jnp.einsum("nk,cnka->cna", w_value, dt[:, w_index]))                   # (K, N, 3)
+    P0 = s * q0 @ G.T                                  # placed, before translation
+    PB = s * jnp.einsum("cna,ba->cnb", Q, G)           # (K, N, 3)
+
+    _, target, normal, weight = pairs
+    scale = weight / weights.data
+    # unknowns x = [β (K), T (3)]: residual = A x + r0
+    n_comp = len(betas)
+    eye3 = jnp.eye(3, dtype=betas.dtype)
+    plane_A = jnp.concatenate([jnp.einsum("cna,na->nc", PB, normal), normal], axis=1) * scale[:, None]
+    plane_r = scale * jnp.sum(normal * (P0 - target), axis=1)
+    ws = scale * weights.point
+    point_A = jnp.concatenate([jnp.transpose(PB, (1, 2, 0)),
+                               jnp.broadcast_to(eye3, (len(index), 3, 3))], axis=2) * ws[:, None, None]
+    point_r = ws[:, None] * (P0 - target)
+    A = jnp.concatenate([plane_A, point_A.reshape(-1, n_comp + 3)], axis=0)
+    r0 = jnp.concatenate([plane_r, point_r.ravel()])
+    prior = jnp.zeros(n_comp + 3, betas.dtype).at[:n_comp].set(1.0 / weights.betas**2)
+    AtA = A.T @ A + jnp.diag(prior) + 1e-9 * jnp.eye(n_comp + 3, dtype=betas.dtype)
+    rhs = -(A.T @ r0)
+    operator = lx.MatrixLinearOperator(AtA, lx.positive_semidefinite_tag)
+    x = lx.linear_solve(operator, rhs, lx.Cholesky()).value
+    return {**params, "betas": x[:n_comp], "translation": x[n_comp:]}

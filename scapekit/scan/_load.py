@@ -1,0 +1,506 @@
+"""Loading a 3D scan of a person and bringing it into the model frame.
+
+The fitting stage (§4.3 of Feng et al., the scan Y = {Z, F}) wants the scan where the model
+lives: metres, Y up, soles on y = 0, centred over the origin. Scan files come in any unit and
+with Y or Z up, so :func:`load_scan` reads the file through trimesh *without processing it*,
+detects the unit and the up axis from the geometry (or takes them from the caller), and
+records the one similarity transform it applies as a :class:`ScanFrame`. The file's own mesh,
+texture and vertex colours are kept untouched for the export stage.
+
+How the up axis is found
+------------------------
+1. The long axis. A standing person is taller than wide or deep, so the up axis is Y or Z,
+   whichever has the larger extent. X is not compared with them: in a T-pose the arm span
+   along X is about the body's height (often a few per cent more), and every common scanner
+   convention (Y up or Z up) puts the arms along X. X is taken only when its extent is over
+   1.3 times both others (a body lying along X).
+2. The sign: the head end is the compact end. The slab of the last 10 % of the long axis at
+   the head end holds one blob, the top of the head (about 8 cm RMS about its centre); the
+   slab at the feet end holds two feet, apart and each a foot long. The ratio of the two
+   slabs' horizontal spreads (area-weighted RMS distance from the slab's centre; points
+   weigh alike in a point cloud) says which end is the head. Measured feet-end / head-end
+   ratios: template 3.1, 30 synthetic bodies 2.5-3.0, template with 1 cm noise 3.4, as a
+   30 % point subsample 3.5, with a 10x denser head 3.5, T-posed 2.0, feet pulled together
+   1.4, cropped above the ankles 2.7, the knees 2.0, mid-thigh 1.9, below the head 1.7,
+   below the neck 1.5; the same with Y up, Z up and either upside down.
+   Limits: arms raised so the hands are level with the head fool it (1 / 1.4: the top slab
+   holds hands and head; arms straight up pass again at 1.7); a floor patch wider than the
+   body is tall makes a horizontal axis the longest; sitting or kneeling people and stray
+   points far from the body are untested. Within 10 % of a tie :func:`load_scan` refuses to
+   guess. Pass ``up=`` in all these cases.
+
+How the unit is found
+---------------------
+The body's extent along the up axis must be a human height, 1.0–2.3 m (a cropped or kneeling
+scan can be 1.0 m). The first of m, cm, mm, dm and in (inches) that makes it one is taken;
+the ranges do not overlap, so at most one fits. Children under 1.0 m need ``units=``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import BadInputError
+
+__all__ = ["Scan", "ScanFrame", "load_scan", "SUPPORTED_SUFFIXES", "UNIT_SCALES"]
+
+SUPPORTED_SUFFIXES = {".obj": "obj", ".ply": "ply", ".stl": "stl", ".off": "off",
+                      ".glb": "glb", ".gltf": "gltf"}
+# Metres per unit, in the order the detector tries them.
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "dm": 0.1, "in": 0.0254}
+HUMAN_HEIGHT_M = (1.0, 2.3)
+MIN_FACES = 100  # below this a mesh cannot be a body scan (the template has 26,756)
+MIN_POINTS = 100
+
+_END_SLAB = 0.10  # fraction of the long axis in each end slab of the head/feet cue
+_TIE = 1.10  # spread ratios closer to 1 than this are refused as a guess
+_X_DOMINANCE = 1.3  # X is the long axis only when this much longer than Y and Z
+
+# Rotations taking each file axis onto the model's +Y (proper rotations, exact entries):
+# about X for ±Y and ±Z (so Z up, front -Y, as in Blender, lands facing +Z), about Z for ±X.
+_UP_ROTATIONS = {
+    "y": np.eye(3),
+    "-y": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
+    "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
+    "-z": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
+    "x": np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]),
+    "-x": np.array([[0.0, 1, 0], [-1, 0, 0], [0, 0, 1]]),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class ScanFrame:
+    """A similarity transform from a scan file's frame into the model frame.
+
+    ``to_model(p) = scale * p @ rotation.T + translation``, with ``to_scan`` its inverse.
+
+    Attributes
+    ----------
+    scale : float
+        Metres per file unit (0.01 for a scan in centimetres).
+    rotation : (3, 3) float array
+        Proper rotation taking the file's up axis onto +Y; a signed permutation (yaw about
+        the up axis is left for fitting to find).
+    translation : (3,) float array
+        Metres, applied after scaling and rotating: puts the scan's lowest point on y = 0 and
+        its surface centroid over x = z = 0.
+    """
+
+    scale: float
+    rotation: np.ndarray
+    translation: np.ndarray
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The (4, 4) homogeneous matrix of ``to_model``."""
+        out = np.eye(4)
+        out[:3, :3] = self.scale * self.rotation
+        out[:3, 3] = self.translation
+        return out
+
+    def to_model(self, points) -> np.ndarray:
+        """File coordinates ``(..., 3)`` to model-frame metres ``(..., 3)``."""
+        points = np.asarray(points, dtype=np.float64)
+        return self.scale * (points @ self.rotation.T) + self.translation
+
+    def to_scan(self, points) -> np.ndarray:
+        """Model-frame metres ``(..., 3)`` back to file coordinates ``(..., 3)``."""
+        points = np.asarray(points, dtype=np.float64)
+        return ((points - self.translation) @ self.rotation) / self.scale
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """A body scan in the model frame (metres, Y up, soles on y = 0), with its file's mesh.
+
+    Attributes
+    ----------
+    path : Path
+        The file read.
+    vertices : (n_scan_verts, 3) float array
+        Metres, model frame: ``frame.to_model(mesh.vertices)``. Same count and order as
+        ``mesh.vertices``.
+    faces : (n_scan_faces, 3) int array
+        Triangles as in the file (quads and polygons split by trimesh); (0, 3) for a point
+        cloud.
+    normals : (n_scan_verts, 3) float array
+        Unit vertex normals in the model frame, area-weighted from the faces; vertices at
+        identical positions (UV seams, STL's one-vertex-per-corner) share one normal. Zero
+        where no face touches a vertex, so all zero for a point cloud.
+    frame : ScanFrame
+        The one transform from the file's frame into the model frame.
+    units : str
+        The file's unit: ``"m"``, ``"cm"``, ``"mm"``, ``"dm"`` or ``"in"``.
+    up : str
+        The file's axis that points up: ``"y"``, ``"-y"``, ``"z"``, ``"-z"``, ``"x"``, ``"-x"``.
+    detected : dict
+        How ``units`` and ``up`` were chosen: ``"units"`` and ``"up"`` are ``"detected"`` or
+        ``"given"``; ``"extents"`` the (x, y, z) extents in file units; ``"end_spread_ratio"``
+        the head/feet cue (feet-end over head-end spread, > 1.1 when the sign of ``up`` was
+        detected, None when ``up`` was given).
+    mesh : trimesh.Trimesh or trimesh.PointCloud
+        The geometry as trimesh read it, in the file's own frame and units (a scene's node
+        transforms applied), with its visual, for export. Never modified.
+    uvs : (n_scan_verts, 2) float array or None
+        Texture coordinates of a textured scan.
+    vertex_colors : (n_scan_verts, 4) uint8 array or None
+        RGBA colours of a scan coloured per vertex.
+    texture : PIL.Image.Image or None
+        The base-colour texture image of a textured scan.
+    is_point_cloud : bool
+        True when the file holds points and no faces.
+    """
+
+    path: Path
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+    frame: ScanFrame
+    units: str
+    up: str
+    detected: dict = field(repr=False)
+    mesh: Any = field(repr=False)
+    uvs: np.ndarray | None = field(repr=False, default=None)
+    vertex_colors: np.ndarray | None = field(repr=False, default=None)
+    texture: Any = field(repr=False, default=None)
+    is_point_cloud: bool = False
+
+    @property
+    def n_scan_verts(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def n_scan_faces(self) -> int:
+        return len(self.faces)
+
+    @property
+    def height(self) -> float:
+        """Extent along Y in metres (the body's height when standing)."""
+        return float(np.ptp(self.vertices[:, 1]))
+
+
+def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | None = None,
+              max_faces: int = 3_000_000) -> Scan:
+    """Read a scan (OBJ, PLY, STL, OFF, GLB or glTF) and bring it into the model frame.
+
+    The file is opened read-only and parsed by trimesh with ``process=False``: no vertex is
+    merged, moved or dropped by processing. What trimesh's readers themselves do is kept:
+    STL has one vertex per triangle corner; an OBJ vertex with several UVs (or normals) is
+    split into one vertex per UV along texture seams, as a per-vertex UV mesh must, and OBJ
+    vertices no face uses are dropped. A file with several meshes (a glTF scene, an OBJ with
+    several materials) becomes one mesh with the scene's node transforms applied; trimesh
+    packs their textures into one atlas, keeping UVs and texture. Point clouds beside meshes
+    in one scene are left out.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The scan file. Names with spaces or non-ASCII characters are fine.
+    units : {"m", "cm", "mm", "dm", "in"}, optional
+        The file's unit. Detected from the body's height (1.0–2.3 m) when omitted.
+    up : {"y", "-y", "z", "-z", "x", "-x"}, optional
+        The file axis pointing from the feet to the head. Detected when omitted: the longer
+        of Y and Z, its sign from which end is compact (the head); see the module docstring.
+    max_faces : int
+        Refuse meshes with more triangles than this (decimate them first).
+
+    Returns
+    -------
+    Scan
+        ``vertices`` in metres, Y up, lowest point on y = 0, surface centroid over
+        x = z = 0; ``mesh`` untouched in the file's frame.
+
+    Raises
+    ------
+    BadInputError
+        One line naming the file: missing or empty file, unsupported type, unreadable or
+        truncated data, NaN / infinite coordinates, faces past the vertex array, fewer than
+        100 faces (or points), more than ``max_faces`` faces, or a height that is human in
+        none of the units (pass ``units=``), or no clear head end (pass ``up=``).
+
+    Examples
+    --------
+    >>> import tempfile, trimesh
+    >>> from pathlib import Path
+    >>> from scapekit.assets import load_template
+    >>> t = load_template()
+    >>> file = Path(tempfile.mkdtemp()) / "body.ply"
+    >>> _ = trimesh.Trimesh(t.vertices * 100, t.faces, process=False).export(file)  # cm
+    >>> scan = load_scan(file)
+    >>> scan.units, scan.up, round(scan.height, 3)
+    ('cm', 'y', 1.666)
+    >>> bool(np.allclose(scan.frame.to_scan(scan.vertices), t.vertices * 100))
+    True
+    """
+    path = Path(path)
+    units = _check_choice(units, UNIT_SCALES, "units")
+    up = _check_choice(None if up is None else str(up).lower().lstrip("+"), _UP_ROTATIONS, "up")
+    if isinstance(max_faces, bool) or not isinstance(max_faces, (int, np.integer)) or max_faces < 1:
+        raise BadInputError(f"max_faces must be a positive whole number, got {max_faces!r}")
+
+    file_type = _check_file(path)
+    mesh = _read(path, file_type)
+    is_point_cloud = not hasattr(mesh, "faces")
+    points = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = (np.zeros((0, 3), dtype=np.int64) if is_point_cloud
+             else np.array(mesh.faces, dtype=np.int64).reshape(-1, 3))  # a copy: mesh stays as read
+    _check_geometry(path, points, faces, is_point_cloud, max_faces)
+
+    cross = _face_cross(points, faces)
+    weights = _vertex_areas(points, faces, cross)
+    extents = np.ptp(points, axis=0)
+    detected: dict[str, Any] = {
+        "units": "given" if units else "detected",
+        "up": "given" if up else "detected",
+        "extents": tuple(float(e) for e in extents),
+        "end_spread_ratio": None,
+    }
+    if up is None:
+        up, detected["end_spread_ratio"] = _detect_up(path, points, weights)
+    axis = "xyz".index(up[-1])
+    if units is None:
+        units = _detect_units(path, float(extents[axis]), up)
+
+    scale, rotation = UNIT_SCALES[units], _UP_ROTATIONS[up]
+    rotated = scale * (points @ rotation.T)
+    centre = weights @ rotated / weights.sum()
+    translation = np.array([-centre[0], -rotated[:, 1].min(), -centre[2]])
+    frame = ScanFrame(scale=float(scale), rotation=rotation.copy(), translation=translation)
+    vertices = rotated + translation
+    # a proper rotation and a positive scale turn file-frame face normals into model-frame ones
+    normals = (np.zeros_like(vertices) if is_point_cloud
+               else _shared_normals(points, faces, cross @ rotation.T))
+
+    uvs, colors, texture = _visual_arrays(mesh, len(points))
+    for array in (vertices, faces, normals, frame.rotation, frame.translation, uvs, colors):
+        if array is not None:
+            array.setflags(write=False)
+    return Scan(path=path, vertices=vertices, faces=faces, normals=normals, frame=frame,
+                units=units, up=up, detected=detected, mesh=mesh, uvs=uvs,
+                vertex_colors=colors, texture=texture, is_point_cloud=is_point_cloud)
+
+
+def _check_choice(value, choices, name):
+    if value is None:
+        return None
+    key = str(value).lower()
+    if key not in choices:
+        raise BadInputError(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+    return key
+
+
+def _check_file(path: Path) -> str:
+    """The trimesh file type of ``path``, after checking it is a non-empty supported file."""
+    if not path.exists():
+        raise BadInputError(f"{path}: no such file; check the path")
+    if not path.is_file():
+        raise BadInputError(f"{path}: is not a file; pass the scan file itself")
+    suffix = path.suffix.lower()
+    if suffix not in SUPPORTED_SUFFIXES:
+        kind = f"'{path.suffix}'" if path.suffix else "no extension"
+        raise BadInputError(
+            f"{path}: unsupported file type ({kind}); scapekit reads scans as "
+            f"{', '.join(SUPPORTED_SUFFIXES)}"
+        )
+    if path.stat().st_size == 0:
+        raise BadInputError(f"{path}: file is empty (0 bytes); export the scan again")
+    return SUPPORTED_SUFFIXES[suffix]
+
+
+def _read(path: Path, file_type: str):
+    """The file's geometry as one trimesh Trimesh or PointCloud (scene transforms applied)."""
+    import trimesh
+
+    kind = file_type.upper() if file_type != "gltf" else "glTF"
+    try:
+        handle = open(path, "rb")  # read-only; the resolver finds .mtl, textures, .bin
+    except OSError as exc:
+        raise BadInputError(
+            f"{path}: cannot be opened ({exc.strerror}); check its permissions"
+        ) from None
+    try:
+        with handle:
+            scene = trimesh.load_scene(handle, file_type=file_type, process=False,
+                                       resolver=trimesh.resolvers.FilePathResolver(str(path)))
+        nodes = scene.graph.nodes_geometry
+        if len(nodes) == 1:
+            transform, name = scene.graph[nodes[0]]
+            geometry = scene.geometry[name]
+            parts = [geometry] if np.allclose(transform, np.eye(4)) else scene.dump()
+        else:
+            parts = scene.dump()
+        meshes = [g for g in parts if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+        clouds = [g for g in parts if isinstance(g, trimesh.PointCloud) and len(g.vertices)]
+        if len(meshes) > 1:
+            return trimesh.util.concatenate(meshes)
+        if meshes:
+            return meshes[0]
+        if len(clouds) > 1:
+            colored = all(c.visual.kind == "vertex" for c in clouds)
+            colors = np.vstack([c.colors for c in clouds]) if colored else None
+            return trimesh.PointCloud(np.vstack([c.vertices for c in clouds]), colors=colors)
+        if clouds:
+            return clouds[0]
+        if len(parts) == 1 and isinstance(parts[0], trimesh.Trimesh) and len(parts[0].vertices):
+            only = parts[0]  # a mesh whose face list is empty: its vertices are a point cloud
+            colors = only.visual.vertex_colors if only.visual.kind == "vertex" else None
+            return trimesh.PointCloud(only.vertices, colors=colors)
+    except Exception as exc:  # trimesh's readers raise many types on bad data
+        detail = " ".join(str(exc).split())[:160] or type(exc).__name__
+        if isinstance(exc, IndexError) and "out of bounds" in detail:
+            raise BadInputError(
+                f"{path}: a face refers to a vertex outside the vertex list ({detail}); "
+                "the file is corrupt; export the scan again"
+            ) from None
+        raise BadInputError(
+            f"{path}: cannot be read as {kind} ({type(exc).__name__}: {detail}); the file may be "
+            f"truncated or not really {kind}; export the scan again"
+        ) from None
+    raise BadInputError(
+        f"{path}: no vertices could be read; the file may be truncated, empty of geometry or "
+        f"not really {kind}; export the scan again"
+    )
+
+
+def _check_geometry(path, points, faces, is_point_cloud, max_faces):
+    if len(points) == 0:
+        raise BadInputError(f"{path}: holds no vertices; export the scan again")
+    bad = int(np.count_nonzero(~np.isfinite(points).all(axis=1)))
+    if bad:
+        raise BadInputError(
+            f"{path}: {bad} of {len(points)} vertices have NaN or infinite coordinates; "
+            "repair or export the scan again"
+        )
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(points)):
+        worst = int(faces.max()) if faces.max() >= len(points) else int(faces.min())
+        raise BadInputError(
+            f"{path}: a face refers to vertex {worst}, outside the vertex list (0 to "
+            f"{len(points) - 1}); the file is corrupt; export the scan again"
+        )
+    if is_point_cloud:
+        if len(points) < MIN_POINTS:
+            raise BadInputError(
+                f"{path}: {len(points)} points is too small to be a body scan "
+                f"(at least {MIN_POINTS}); check that this is the right file"
+            )
+    elif len(faces) < MIN_FACES:
+        raise BadInputError(
+            f"{path}: {len(faces)} triangles is too small to be a body scan "
+            f"(at least {MIN_FACES}); check that this is the right file"
+        )
+    if len(faces) > max_faces:
+        raise BadInputError(
+            f"{path}: {len(faces):,} triangles is more than max_faces={max_faces:,}; decimate the "
+            "scan (e.g. Blender's Decimate modifier or MeshLab's quadric edge collapse) or raise "
+            "max_faces (--max-faces on the command line)"
+        )
+    if not np.ptp(points, axis=0).any():
+        raise BadInputError(f"{path}: all {len(points)} vertices are at one point; not a body scan")
+
+
+def _face_cross(points, faces):
+    """(n_scan_faces, 3) edge cross products: normal directions, twice the areas as lengths."""
+    v0, v1, v2 = (points[faces[:, k]] for k in range(3))
+    return np.cross(v1 - v0, v2 - v0)
+
+
+def _vertex_areas(points, faces, cross):
+    """Surface weight of each vertex: a third of its triangles' areas (1 per point for clouds)."""
+    if len(faces):
+        third = np.linalg.norm(cross, axis=1) / 6.0
+        weights = np.bincount(faces.ravel(), weights=np.repeat(third, 3), minlength=len(points))
+        if weights.sum() > 0:
+            return weights
+    return np.ones(len(points))
+
+
+def _end_spread(points, weights, axis, inside):
+    """Area-weighted RMS distance from their centre of the slab's points, across ``axis``."""
+    across = np.delete(points[inside], axis, axis=1)
+    w = weights[inside]
+    if w.sum() <= 0:
+        return 0.0
+    centre = w @ across / w.sum()
+    return float(np.sqrt(w @ np.sum((across - centre) ** 2, axis=1) / w.sum()))
+
+
+def _detect_up(path, points, weights):
+    """The file's up axis and the feet-end / head-end spread ratio that chose its sign."""
+    extents = np.ptp(points, axis=0)
+    if extents[0] > _X_DOMINANCE * max(extents[1], extents[2]):
+        axis = 0
+    else:
+        axis = 1 if extents[1] >= extents[2] else 2
+    height = points[:, axis]
+    low, high = height.min(), height.max()
+    slab = _END_SLAB * (high - low)
+    spread_low = _end_spread(points, weights, axis, height <= low + slab)
+    spread_high = _end_spread(points, weights, axis, height >= high - slab)
+    name = "xyz"[axis]
+    small, large = sorted((spread_low, spread_high))
+    if small <= 0 or large < _TIE * small:
+        raise BadInputError(
+            f"{path}: cannot tell the head end from the feet end along {name} (end spreads "
+            f"{spread_low:.3g} and {spread_high:.3g} file units); pass up='{name}' or up='-{name}'"
+        )
+    ratio = spread_low / spread_high
+    return (name if ratio > 1 else f"-{name}"), float(max(ratio, 1 / ratio))
+
+
+def _detect_units(path, height, up):
+    lo, hi = HUMAN_HEIGHT_M
+    for unit, scale in UNIT_SCALES.items():
+        if lo <= height * scale <= hi:
+            return unit
+    raise BadInputError(
+        f"{path}: the body is {height:.4g} units tall along {up}, which is no human height "
+        f"({lo:.1f}-{hi:.1f} m) in {', '.join(UNIT_SCALES)}; pass units= (or up= if {up} is not up)"
+    )
+
+
+def _shared_normals(points, faces, cross):
+    """Unit area-weighted vertex normals, summed over vertices at bit-identical positions.
+
+    ``cross`` holds each face's edge cross product (twice its area along its normal), so
+    summing it weights faces by area.
+    """
+    bits = np.ascontiguousarray(points, dtype=np.float64).view(np.uint64).reshape(-1, 3)
+    key = _mix(_mix(_mix(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    if not np.array_equal(points[first[inverse]], points):  # a hash collision: exact path
+        _, first, inverse = np.unique(points, axis=0, return_index=True, return_inverse=True)
+    corner = inverse.ravel()[faces.ravel()]
+    summed = np.stack([np.bincount(corner, weights=np.repeat(cross[:, k], 3), minlength=len(first))
+                       for k in range(3)], axis=1)[inverse.ravel()]
+    length = np.linalg.norm(summed, axis=1, keepdims=True)
+    return np.divide(summed, length, out=np.zeros_like(summed), where=length > 0)
+
+
+def _mix(z):
+    """splitmix64's finalizer: a well-spread 64-bit hash of each uint64 (wrapping arithmetic)."""
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+def _visual_arrays(mesh, n_points):
+    """``(uvs, vertex_colors, texture)`` of a trimesh geometry, each None when absent."""
+    visual = getattr(mesh, "visual", None)
+    kind = getattr(visual, "kind", None)
+    uvs = colors = texture = None
+    if kind == "texture":
+        uv = getattr(visual, "uv", None)
+        if uv is not None and len(uv) == n_points:
+            uvs = np.array(uv, dtype=np.float64)
+        material = getattr(visual, "material", None)
+        texture = getattr(material, "baseColorTexture", None) or getattr(material, "image", None)
+    elif kind == "vertex":
+        vc = np.asarray(visual.vertex_colors)
+        if vc.shape == (n_points, 4):
+            colors = np.array(vc, dtype=np.uint8)
+    return uvs, colors, texture
