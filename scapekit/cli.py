@@ -52,6 +52,72 @@ def cmd_model(args) -> int:
     return 0
 
 
+def _check_output_file(path: Path, suffix: str) -> Path:
+    """Fail before any work if the output cannot be written."""
+    import os
+
+    if path.suffix.lower() != suffix:
+        raise ScapekitError(f"{path}: the output must be a {suffix} file")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise ScapekitError(f"cannot write {path}: folder {folder} does not exist; create it first")
+    if not os.access(folder, os.W_OK):
+        raise ScapekitError(f"cannot write {path}: no write permission in {folder}")
+    if path.is_dir():
+        raise ScapekitError(f"{path} is a folder; give a file name")
+    return path
+
+
+def fit_to_glb(fit, model, path):
+    """Write the fitted model M' as a skinned GLB: metres, Y up, in the scan's own placement."""
+    import jax.numpy as jnp
+    import numpy as np
+
+    from .export import write_glb
+    from .model import axis_angle_to_matrix, forward_kinematics
+
+    rest_joints = model.joints(fit.betas)
+    R, _, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)),
+                                 jnp.asarray(model.rest_frames), jnp.asarray(rest_joints), model.parents)
+    bone_world = fit.rotation @ np.asarray(R, dtype=np.float64) @ model.rest_frames
+    shift = np.asarray(fit.scan_frame["translation"])  # undo only the loader's translation
+    return write_glb(path, fit.vertices - shift, model.faces, bone_names=list(model.bone_names),
+                     parents=model.parents, joint_positions=fit.joints - shift,
+                     bone_rotations=bone_world, weights=model.weights, name="scapekit fit")
+
+
+def cmd_fit(args) -> int:
+    """Fit the morphable model to a scan (no landmarks) and write it as a skinned GLB."""
+    from .fit import fit_scan
+    from .scan import load_scan
+
+    out = _check_output_file(Path(args.output), ".glb")
+    save = _check_output_file(Path(args.save_fit), ".npz") if args.save_fit else None
+    tic = time.perf_counter()
+    scan = load_scan(args.scan, units=args.units, up=args.up)
+    _progress(f"loaded {args.scan}: {scan.n_scan_verts} vertices, {scan.n_scan_faces} faces, "
+              f"units {scan.units} ({scan.detected['units']}), up {scan.up} ({scan.detected['up']}), "
+              f"height {scan.height:.3f} m")
+    from .fit import FitOptions
+
+    fit = fit_scan(scan, options=FitOptions(seed=args.seed),
+                   progress=_progress if args.verbose else None)
+    _progress(f"fitted in {time.perf_counter() - tic:.1f} s ({fit.info['rounds']} rounds, "
+              f"facing {fit.info['yaw_deg']:.0f}°, arms {fit.info['arms']})")
+    print(fit.summary(), flush=True)
+    if not fit.passed and not args.force:
+        raise ScapekitError("the fit failed its quality check (" + "; ".join(fit.quality["reasons"])
+                            + "); nothing written — pass --force to write it anyway")
+    from .model import load_or_build_model
+
+    fit_to_glb(fit, load_or_build_model(), out)
+    _progress(f"wrote {out}")
+    if save:
+        fit.save(save)
+        _progress(f"wrote {save}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     """The main job on the bundled data. Today: the model stage (fitting, rigging and
     reshaping join it as they land)."""
@@ -72,6 +138,16 @@ def build_parser() -> argparse.ArgumentParser:
                        help="fraction of variance the PCA keeps (default 0.998)")
         p.add_argument("--no-cache", action="store_true", help="rebuild even if cached")
         p.set_defaults(func=func)
+    p = sub.add_parser("fit", help=cmd_fit.__doc__.splitlines()[0])
+    p.add_argument("scan", help="scan file (.obj .ply .stl .off .glb .gltf)")
+    p.add_argument("-o", "--output", required=True, help="fitted model, .glb")
+    p.add_argument("--save-fit", help="also save the fit stage (.npz) for later stages")
+    p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in"], help="override unit detection")
+    p.add_argument("--up", choices=["y", "-y", "z", "-z", "x", "-x"], help="override up-axis detection")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random pair sampling")
+    p.add_argument("--force", action="store_true", help="write the result even if the fit fails its check")
+    p.add_argument("-v", "--verbose", action="store_true", help="print every ICP round")
+    p.set_defaults(func=cmd_fit)
     return parser
 
 

@@ -195,3 +195,74 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
             "hypothesis_s": hypothesis_s, "fit_s": time.perf_counter() - tic - hypothesis_s,
             "rounds": round_ + 1}
     return params, history, info
+
+
+def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=None):
+    """Fit the morphable model to a loaded scan (no landmarks) and assess the result.
+
+    Parameters
+    ----------
+    scan : scapekit.scan.Scan
+        From :func:`scapekit.scan.load_scan` (model frame: metres, Y up, soles at y = 0).
+    model : ShapeModel, optional
+        Default: :func:`scapekit.model.load_or_build_model`.
+
+    Returns
+    -------
+    Fit
+    """
+    from ..assets import load_template
+    from ..errors import BadInputError
+    from ..model import load_or_build_model
+    from .solver import posed_model
+    from .stage import Fit, assess, surface_distances
+
+    model = model or load_or_build_model(progress=progress)
+    points = np.asarray(scan.vertices, dtype=np.float64)
+    if len(points) < 500:
+        raise BadInputError(f"{scan.path}: {len(points)} points are too few to fit a body (need 500+)")
+    normals = None if scan.is_point_cloud else np.asarray(scan.normals, dtype=np.float64)
+    template = load_template()
+    names = list(model.bone_names)
+    pose_init = {}
+    if model.skeleton in [p["skeleton"] for p in template.poses.values()]:
+        full = template.pose_axis_angles("t-pose", model.skeleton)
+        pose_init["t-pose"] = full[[names.index(b) for b in POSE_BONES if b in names]]
+    tic = time.perf_counter()
+    params, history, info = fit_points(model, points, normals, options=options,
+                                       pose_init=pose_init, progress=progress)
+    jm = model.to_jax()
+    pose_index = jnp.asarray([names.index(b) for b in info["pose_bones"]])
+    vertices, joints = posed_model(jm, pose_index, params)
+    vertices = np.asarray(vertices, dtype=np.float64)
+    joints = np.asarray(joints, dtype=np.float64)
+
+    residuals = surface_distances(points, vertices, model.faces)
+    body_to_scan = cKDTree(points).query(vertices)[0]
+    stats = {
+        "mean_mm": 1000 * float(residuals.mean()),
+        "rms_mm": 1000 * float(np.sqrt(np.mean(residuals**2))),
+        "p95_mm": 1000 * float(np.percentile(residuals, 95)),
+        "max_mm": 1000 * float(residuals.max()),
+        "scan_coverage": float(np.mean(residuals < 0.03)),
+        "body_coverage": float(np.mean(body_to_scan < 0.03)),
+    }
+    full_pose = np.zeros((model.n_joints, 3))
+    full_pose[np.asarray(pose_index)] = np.asarray(params["pose"])
+    from ..model.jax_model import axis_angle_to_matrix
+
+    scale = float(np.exp(params["log_scale"]))
+    betas = np.asarray(params["betas"], dtype=np.float64)
+    quality = assess(stats, betas, scale, float(np.ptp(vertices[:, 1])))
+    info["total_s"] = time.perf_counter() - tic
+    frame = scan.frame
+    return Fit(
+        pose=full_pose, betas=betas,
+        rotation=np.asarray(axis_angle_to_matrix(params["rotation"]), dtype=np.float64),
+        translation=np.asarray(params["translation"], dtype=np.float64), scale=scale,
+        vertices=vertices, joints=joints, residuals=residuals, stats=stats, quality=quality,
+        history=history,
+        scan_frame={"scale": float(frame.scale), "rotation": np.asarray(frame.rotation),
+                    "translation": np.asarray(frame.translation)},
+        info=info,
+    )
