@@ -37,13 +37,13 @@ class FitOptions:
 
     max_rounds: int = 24
     min_rounds: int = 8
-    hypothesis_rounds: int = 3
+    hypothesis_rounds: int = 2
     tolerance_mm: float = 0.05
     fraction: float = 0.1
     n_model_pairs: int = 1024
     n_scan_pairs: int = 2048
     max_angle: float = 60.0
-    pose_steps: int = 5
+    pose_steps: int = 4
     seed: int = 0
     weights: FitWeights = field(default_factory=FitWeights)
     hypotheses: tuple[str, ...] = ("rest", "t-pose")
@@ -68,6 +68,21 @@ def _shoulder_yaws(points):
     return [phi, phi + np.pi]
 
 
+def _arm_hypotheses(points, yaw, hypotheses):
+    """Arms spread (T-pose) or down, judged from the span along the shoulder line.
+
+    Arm span is about a person's height; hanging arms (the template's A-pose) span ~0.6 of
+    it. Clear cases get one hypothesis, ambiguous ones (0.7–0.85) both.
+    """
+    axis = np.array([np.cos(yaw), 0.0, -np.sin(yaw)])
+    span = np.ptp(points @ axis) / max(np.ptp(points[:, 1]), 1e-9)
+    if span > 0.85 and "t-pose" in hypotheses:
+        return ("t-pose",)
+    if span < 0.7:
+        return ("rest",)
+    return hypotheses
+
+
 class _Fitter:
     def __init__(self, model, points, normals, options: FitOptions, pose_init):
         self.options = options
@@ -83,6 +98,10 @@ class _Fitter:
         self.rng = np.random.default_rng(options.seed)
         self.pose_init = pose_init
         self.height = float(np.ptp(model.body()[:, 1]))
+        extremity = ("hand", "foot", "ball", "neck", "head")
+        sigma = [options.weights.extremity if b.startswith(extremity) else options.weights.pose
+                 for b in self.pose_bones]
+        self.pose_sigma = np.asarray(sigma)
         index, value = sparse_weights(model.weights)
         self.w_sparse = (jnp.asarray(index), jnp.asarray(value, self.dtype))
 
@@ -100,7 +119,9 @@ class _Fitter:
         )
 
     def start(self, yaw, arms):
-        scale = float(np.ptp(self.points[:, 1])) / self.height
+        # Height is mostly β's job (the first component is overall size); the global scale
+        # starts at 1 and only absorbs what the database cannot.
+        scale = 1.0
         centre = self.points.mean(axis=0)
         params = initial_params(self.jm, len(self.pose_bones), yaw=yaw, scale=scale,
                                 dtype=self.dtype)
@@ -110,10 +131,12 @@ class _Fitter:
         params["translation"] = jnp.asarray(centre - v.mean(axis=0), self.dtype)
         return params
 
-    def pose_round(self, params):
+    def pose_round(self, params, stiffness=1.0):
+        """One ICP round's pose step; ``stiffness`` < 1 tightens the pose prior (coarse start)."""
         pairs = self.pairs(params)
+        sigma = jnp.asarray(self.pose_sigma * stiffness, self.dtype)
         params, _ = solve_pose(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype),
-                               self.w_sparse, self.options.weights, self.options.pose_steps)
+                               self.w_sparse, self.options.weights, self.options.pose_steps, sigma)
         return params, pairs
 
     def shape_round(self, params, pairs):
@@ -151,6 +174,9 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     info : dict
         Chosen hypothesis, pose bone names, timings.
     """
+    from .._jax import enable_compilation_cache
+
+    enable_compilation_cache()
     options = options or FitOptions()
     fitter = _Fitter(model, points, normals, options, pose_init or {})
     history = []
@@ -158,13 +184,15 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
 
     # 1. hypotheses: facing (2) x arms
     trials = []
-    for yaw in _shoulder_yaws(fitter.points):
-        for arms in options.hypotheses:
+    yaws = _shoulder_yaws(fitter.points)
+    arms_options = _arm_hypotheses(fitter.points, yaws[0], options.hypotheses)
+    for yaw in yaws:
+        for arms in arms_options:
             if arms != "rest" and arms not in fitter.pose_init:
                 continue
             params = fitter.start(yaw, arms)
             for r in range(options.hypothesis_rounds):
-                params, pairs = fitter.pose_round(params)
+                params, pairs = fitter.pose_round(params, stiffness=0.3)
             score, share = _score(fitter.pairs(params))
             history.append({"stage": "hypothesis", "yaw_deg": float(np.degrees(yaw)), "arms": arms,
                             "mean_pair_mm": score, "compatible": share})
@@ -180,7 +208,8 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     previous = np.inf
     stalled = 0
     for round_ in range(options.max_rounds):
-        params, pairs = fitter.pose_round(params)
+        # coarse to fine: a stiff skeleton first, so the body turns and scales as a whole
+        params, pairs = fitter.pose_round(params, stiffness=min(1.0, 0.4 + 0.15 * round_))
         params = fitter.shape_round(params, pairs)
         score, share = _score(pairs)
         history.append({"stage": "fit", "round": round_, "mean_pair_mm": score, "compatible": share})

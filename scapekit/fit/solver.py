@@ -43,13 +43,15 @@ __all__ = ["FitWeights", "POSE_BONES", "initial_params", "posed_model", "solve_p
 
 #: Bones the fit poses (game_engine names). Fingers stay at rest: a scan rarely resolves them.
 #: The pelvis is left out because it carries everything but the skinless Root, so its rotation
-#: and the global rotation would be the same unknown twice.
+#: and the global rotation would be the same unknown twice. Hands and toes are left out too:
+#: few pairs constrain them and, measured on model-made scans, they twisted into local minima
+#: (up to 1.2 rad off) that pulled the forearms with them.
 POSE_BONES = (
     "spine_01", "spine_02", "spine_03", "neck_01", "head",
-    "clavicle_l", "upperarm_l", "lowerarm_l", "hand_l",
-    "clavicle_r", "upperarm_r", "lowerarm_r", "hand_r",
-    "thigh_l", "calf_l", "foot_l", "ball_l",
-    "thigh_r", "calf_r", "foot_r", "ball_r",
+    "clavicle_l", "upperarm_l", "lowerarm_l",
+    "clavicle_r", "upperarm_r", "lowerarm_r",
+    "thigh_l", "calf_l", "foot_l",
+    "thigh_r", "calf_r", "foot_r",
 )
 
 
@@ -60,6 +62,8 @@ class FitWeights:
     data : metres — expected distance of a good pair.
     point : μ, weight of the point-to-point part of a pair residual.
     pose : radians — θ prior scale (larger = freer joints).
+    extremity : radians — θ prior scale of hands, feet, toes, neck and head, which few pairs
+        constrain and which otherwise twist into local minima.
     scale : log-units — global scale prior.
     betas : standard deviations — β prior scale (1 = the PCA variances).
     """
@@ -67,6 +71,7 @@ class FitWeights:
     data: float = 0.004
     point: float = 0.3
     pose: float = 0.6
+    extremity: float = 0.3
     scale: float = 0.05
     betas: float = 1.0
 
@@ -102,7 +107,7 @@ def _bones(model, pose_index, pose, joints):
 
 def _place(params, x):
     G = axis_angle_to_matrix(params["rotation"])
-    return jnp.exp(params["log_scale"]) * x @ G.T + params["translation"]
+    return jnp.exp(params["log_scale"]) * x @ G.T + params["translation"][None]
 
 
 @eqx.filter_jit
@@ -126,7 +131,7 @@ def _pair_residuals(p, pairs, w):
 
 
 def _pose_residuals(y, args):
-    model, pose_index, fixed, rest, joints, weights_rows, pairs, w = args
+    model, pose_index, fixed, rest, joints, weights_rows, pairs, w, pose_sigma = args
     params = {**fixed, **y}
     (R, t, _), _ = _bones(model, pose_index, params["pose"], joints)
     # LBS of the paired vertices only: one (n_pairs, n_joints) @ (n_joints, 12) product, which
@@ -135,17 +140,21 @@ def _pose_residuals(y, args):
     blended = weights_rows @ transforms
     p = jnp.einsum("nab,nb->na", blended[:, :9].reshape(-1, 3, 3), rest) + blended[:, 9:]
     p = _place(params, p)
-    priors = [params["pose"].ravel() / w.pose, jnp.atleast_1d(params["log_scale"]) / w.scale]
+    priors = [(params["pose"] / pose_sigma[:, None]).ravel(), jnp.atleast_1d(params["log_scale"]) / w.scale]
     return jnp.concatenate([_pair_residuals(p, pairs, w)] + priors)
 
 
 @eqx.filter_jit
 def solve_pose(model: MorphableModel, pose_index, params, pairs, w_sparse, weights: FitWeights,
-               max_steps: int = 5):
+               max_steps: int = 5, pose_sigma=None):
     """Pose step of eq. 5: global transform and θ with β fixed (Levenberg–Marquardt).
 
+    ``pose_sigma`` (n_pose_bones,) gives each bone's prior scale in radians (default
+    ``weights.pose`` for all); it is an array, so a schedule over rounds does not recompile.
     Returns the updated parameters and the number of LM steps taken.
     """
+    if pose_sigma is None:
+        pose_sigma = jnp.full(len(pose_index), weights.pose, params["pose"].dtype)
     index = pairs[0]
     betas = params["betas"]
     rest = model.mean_vertices[index] + jnp.tensordot(betas, model.basis[:, index], axes=1)
@@ -153,7 +162,8 @@ def solve_pose(model: MorphableModel, pose_index, params, pairs, w_sparse, weigh
     keys = ("rotation", "translation", "log_scale", "pose")
     y0 = {k: params[k] for k in keys}
     fixed = {k: v for k, v in params.items() if k not in keys}
-    args = (model, pose_index, fixed, rest, joints, model.weights[index], pairs, weights)
+    args = (model, pose_index, fixed, rest, joints, model.weights[index], pairs, weights,
+            pose_sigma.astype(params["pose"].dtype))
     sol = optx.least_squares(_pose_residuals, optx.LevenbergMarquardt(rtol=1e-5, atol=1e-7), y0,
                              args=args, max_steps=max_steps, throw=False)
     return {**params, **sol.value}, sol.stats["num_steps"]
