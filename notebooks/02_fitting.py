@@ -180,11 +180,15 @@ plt.show()
 # `fit_scan` runs the whole of §4.3: a few pose-only rounds per hypothesis, the best one
 # kept (mean robust pair distance over the share of pairs that are compatible), then rounds
 # of *pairs → pose step → shape step* until the mean pair distance stops improving (after
-# at least `min_rounds`) or `max_rounds` is reached. The first call compiles the JAX
-# solvers (several seconds on a CPU; the compiled programs are cached on disk).
+# at least `min_rounds`) or `max_rounds` is reached. The pair set has a fixed size, padded
+# when a tenth holds fewer points, so the solvers see the same shapes every round and every
+# scan. The first call compiles the JAX solvers (several seconds on a CPU; the compiled
+# programs are cached on disk).
 
 # %%
 options = FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS))
+print(f"pairs per round: {options.n_model_pairs} model→scan + {options.n_scan_pairs} scan→model, "
+      f"from a fresh random {options.fraction:.0%} of each side, normals within {options.max_angle:g}°")
 tic = time.perf_counter()
 fit = fit_scan(scan, model, options=options, progress=print)
 print(f"fit in {time.perf_counter() - tic:.1f} s: {fit.info['rounds']} rounds, "
@@ -234,6 +238,7 @@ left.set(ylabel="mean pair distance (mm)", title="hypotheses")
 x = [h["round"] + 1 for h in rounds]
 right.plot(x, [h["mean_pair_mm"] for h in rounds], marker="o", label="mean pair distance")
 right.set(xlabel="round", ylabel="mean pair distance (mm)", title="pose / shape rounds")
+right.xaxis.get_major_locator().set_params(integer=True)
 share = right.twinx()
 share.plot(x, [100 * h["compatible"] for h in rounds], marker=".", color="tab:orange", label="compatible")
 share.set_ylabel("compatible pairs (%)", color="tab:orange")
@@ -290,11 +295,12 @@ print("scan vertices within 2 / 5 / 10 mm of M': "
 # order*, both in the synthetic model frame. Through the file (`syn.model_to_file`) and the
 # loader (`scan.frame.to_model`) they land in the frame the fit worked in.
 #
-# We grade the joints in three groups. The **body** joints are the bones the fit poses
-# plus the pelvis. The **fingers** are not posed (a scan rarely resolves them): they ride
-# on the hand, at the end of the arm's lever, so their error mostly repeats the hand's and
-# the wrist's twist, magnified; they are reported apart. **Root** is left out: it is a
-# skinless bone on the floor that no surface locates. Because M' shares the truth's vertex
+# We grade the joints in three groups. The **fingers** are not posed (a scan rarely
+# resolves them): they ride on the hand, at the end of the arm's lever, so their error
+# mostly repeats the hand's and the wrist's twist, magnified; they are reported apart.
+# **Root** is left out: it is a skinless bone on the floor that no surface locates. The
+# **body** joints are all the others (`fit.info["pose_bones"]` lists those the fit
+# rotates; the rest, like the pelvis, move with their parents and their shape). Because M' shares the truth's vertex
 # order, we can also measure the correspondence itself, vertex to vertex, which is stricter
 # than the surface distance (a vertex may slide along the surface and still lie on it).
 
@@ -304,7 +310,7 @@ true_body = scan.frame.to_model(syn.model_to_file(syn.true_vertices_model_frame)
 error = 1000 * np.linalg.norm(fit.joints - true_joints, axis=1)
 fingers = [i for i, n in enumerate(names)
            if n.split("_")[0] in ("thumb", "index", "middle", "ring", "pinky")]
-body = [names.index(n) for n in ["pelvis", *fit.info["pose_bones"]]]
+body = [i for i, n in enumerate(names) if i not in fingers and n != "Root"]
 print(f"body joints ({len(body)}):    mean {error[body].mean():5.1f} mm, max {error[body].max():5.1f} mm")
 print(f"finger joints ({len(fingers)}): mean {error[fingers].mean():5.1f} mm")
 print(f"Root:                {error[names.index('Root')]:5.1f} mm (not graded)")

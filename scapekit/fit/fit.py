@@ -37,13 +37,14 @@ class FitOptions:
 
     max_rounds: int = 24
     min_rounds: int = 8
-    hypothesis_rounds: int = 2
+    hypothesis_rounds: int = 3
     tolerance_mm: float = 0.05
     fraction: float = 0.1
     n_model_pairs: int = 1024
     n_scan_pairs: int = 2048
     max_angle: float = 60.0
     pose_steps: int = 4
+    shape_damping: float = 20.0
     seed: int = 0
     weights: FitWeights = field(default_factory=FitWeights)
     hypotheses: tuple[str, ...] = ("rest", "t-pose")
@@ -139,9 +140,10 @@ class _Fitter:
                                self.w_sparse, self.options.weights, self.options.pose_steps, sigma)
         return params, pairs
 
-    def shape_round(self, params, pairs):
+    def shape_round(self, params, pairs, prior_gain=1.0, damping=0.0):
         return solve_shape(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype),
-                           self.w_sparse, self.options.weights)
+                           self.w_sparse, self.options.weights,
+                           jnp.asarray(prior_gain, self.dtype), jnp.asarray(damping, self.dtype))
 
 
 def _score(pairs: Pairs):
@@ -193,6 +195,8 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
             params = fitter.start(yaw, arms)
             for r in range(options.hypothesis_rounds):
                 params, pairs = fitter.pose_round(params, stiffness=0.3)
+                # β explains height and build, held close to the mean while pairs are rough
+                params = fitter.shape_round(params, pairs, prior_gain=100.0)
             score, share = _score(fitter.pairs(params))
             history.append({"stage": "hypothesis", "yaw_deg": float(np.degrees(yaw)), "arms": arms,
                             "mean_pair_mm": score, "compatible": share})
@@ -210,7 +214,8 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     for round_ in range(options.max_rounds):
         # coarse to fine: a stiff skeleton first, so the body turns and scales as a whole
         params, pairs = fitter.pose_round(params, stiffness=min(1.0, 0.4 + 0.15 * round_))
-        params = fitter.shape_round(params, pairs)
+        gain = max(1.0, 100.0 * 0.5 ** round_)   # the β prior relaxes as the pairs settle
+        params = fitter.shape_round(params, pairs, prior_gain=gain, damping=options.shape_damping)
         score, share = _score(pairs)
         history.append({"stage": "fit", "round": round_, "mean_pair_mm": score, "compatible": share})
         if progress:

@@ -170,7 +170,8 @@ def solve_pose(model: MorphableModel, pose_index, params, pairs, w_sparse, weigh
 
 
 @eqx.filter_jit
-def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weights: FitWeights):
+def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weights: FitWeights,
+                prior_gain=1.0, damping=0.0):
     """Shape step of eq. 5: β and the translation with θ fixed — a linear least squares.
 
     For fixed θ the bone rotations R_l are fixed, V'(β) = V̄ + Bβ and the joints
@@ -178,6 +179,10 @@ def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weig
     t_l(β) = h'_l(β) − R_l h_l(β). A posed vertex is then p(β) = s·G·q(β) + T with
     q(β) = Σ_l w_l (R_l v(β) + t_l(β)) affine in β: we build its matrix exactly and solve the
     normal equations of the weighted residuals plus the prior with lineax (Cholesky).
+
+    ``prior_gain`` multiplies the β prior and ``damping`` adds ``damping · ||β − β_prev||²``
+    (a trust region); both are arrays, so a schedule over rounds does not recompile. Early
+    rounds, whose pairs are still partly wrong, use a strong prior so β cannot run away.
     """
     index = pairs[0]
     betas = params["betas"]
@@ -215,9 +220,11 @@ def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weig
     point_r = ws[:, None] * (P0 - target)
     A = jnp.concatenate([plane_A, point_A.reshape(-1, n_comp + 3)], axis=0)
     r0 = jnp.concatenate([plane_r, point_r.ravel()])
-    prior = jnp.zeros(n_comp + 3, betas.dtype).at[:n_comp].set(1.0 / weights.betas**2)
+    gain = jnp.asarray(prior_gain, betas.dtype)
+    damp = jnp.asarray(damping, betas.dtype)
+    prior = jnp.zeros(n_comp + 3, betas.dtype).at[:n_comp].set(gain / weights.betas**2 + damp)
     AtA = A.T @ A + jnp.diag(prior) + 1e-9 * jnp.eye(n_comp + 3, dtype=betas.dtype)
-    rhs = -(A.T @ r0)
+    rhs = -(A.T @ r0) + jnp.zeros(n_comp + 3, betas.dtype).at[:n_comp].set(damp * betas)
     operator = lx.MatrixLinearOperator(AtA, lx.positive_semidefinite_tag)
     x = lx.linear_solve(operator, rhs, lx.Cholesky()).value
     return {**params, "betas": x[:n_comp], "translation": x[n_comp:]}

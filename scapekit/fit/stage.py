@@ -114,8 +114,8 @@ def assess(stats, betas, scale, height):
 
     Fails with a plain reason when the body cannot explain the scan (a chair, a sphere:
     large residuals, scan far from the body), when most of the body has no scan near it
-    (a torso alone, a bust), or when the shape is far outside the database (|β| > 4σ) or the
-    scale implausible.
+    (a torso alone, a bust), or when the shape is far outside the database (RMS β > 2.5σ or
+    any |β_c| > 8σ) or the scale implausible.
     """
     reasons = []
     if stats["mean_mm"] > 15.0:
@@ -127,9 +127,12 @@ def assess(stats, betas, scale, height):
     if stats["body_coverage"] < 0.8:
         reasons.append(f"only {100 * stats['body_coverage']:.0f}% of the body lies near the scan: "
                        "a partial scan (torso or bust only?) cannot be rigged")
-    if np.max(np.abs(betas)) > 4.0:
-        reasons.append(f"shape coefficient at {np.max(np.abs(betas)):.1f} standard deviations: "
-                       "outside the body database")
+    # Held-out database bodies project to max |β_c| up to ~6 and RMS β up to ~1.8
+    # (bench: 100 bodies), so these bounds only catch shapes no database body resembles.
+    rms = float(np.sqrt(np.mean(np.square(betas))))
+    if rms > 2.5 or np.max(np.abs(betas)) > 8.0:
+        reasons.append(f"shape far outside the body database (RMS β {rms:.1f}σ, max "
+                       f"{np.max(np.abs(betas)):.1f}σ)")
     if not 0.75 <= scale <= 1.33:
         reasons.append(f"global scale {scale:.2f} is implausible for a human body")
     if not 1.0 <= height <= 2.3:
