@@ -1,0 +1,67 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import trimesh
+
+from scapekit.fit import Fit, FitOptions, fit_scan
+from scapekit.fit.stage import assess
+from scapekit.scan import load_scan
+
+QUICK = FitOptions(max_rounds=4, min_rounds=2, hypothesis_rounds=1)
+
+
+def _stats(mean=2.0, scan=1.0, body=1.0):
+    return {"mean_mm": mean, "rms_mm": mean, "p95_mm": mean, "max_mm": mean,
+            "scan_coverage": scan, "body_coverage": body}
+
+
+def test_assess_passes_a_good_fit_and_names_each_failure():
+    ok = assess(_stats(), np.zeros(10), 1.0, 1.7)
+    assert ok == {"passed": True, "reasons": []}
+    bad = assess(_stats(mean=40, scan=0.5, body=0.3), np.full(10, 9.0), 2.0, 3.0)
+    assert not bad["passed"] and len(bad["reasons"]) == 6
+    assert any("partial scan" in r for r in bad["reasons"])
+
+
+@pytest.fixture(scope="module")
+def sphere_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sphere") / "sphere.ply"
+    mesh = trimesh.creation.icosphere(subdivisions=5, radius=0.85)
+    mesh.apply_translation([0, 0.85, 0])
+    mesh.export(path)
+    return path
+
+
+def test_a_sphere_is_not_a_body(model, sphere_path):
+    fit = fit_scan(load_scan(sphere_path), model, options=QUICK)
+    assert not fit.passed and fit.quality["reasons"]
+
+
+def test_fit_save_load_round_trip(model, sphere_path, tmp_path):
+    fit = fit_scan(load_scan(sphere_path), model, options=QUICK)
+    back = Fit.load(fit.save(tmp_path / "fit.npz"))
+    for name in Fit._ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(fit, name))
+    assert back.stats == fit.stats and back.quality == fit.quality and back.scale == fit.scale
+    np.testing.assert_allclose(back.to_scan(back.vertices), fit.to_scan(fit.vertices))
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "scapekit", *args], capture_output=True, text=True)
+
+
+def test_cli_fit_bad_inputs_exit_2_with_one_line(tmp_path, sphere_path):
+    (tmp_path / "scan.xyz").write_text("1 2 3\n")
+    cases = [
+        (["fit", str(tmp_path / "scan.xyz"), "-o", str(tmp_path / "a.glb")], "scan.xyz"),
+        (["fit", str(tmp_path / "missing.ply"), "-o", str(tmp_path / "a.glb")], "missing.ply"),
+        (["fit", str(sphere_path), "-o", str(tmp_path / "no" / "a.glb")], "does not exist"),
+        (["fit", str(sphere_path), "-o", str(tmp_path / "a.obj")], ".glb"),
+    ]
+    for argv, needle in cases:
+        r = _cli(*argv)
+        assert r.returncode == 2, (argv, r.stderr)
+        assert needle in r.stderr and r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
+    assert not list(tmp_path.glob("*.glb"))
