@@ -35,12 +35,12 @@ def sphere_path(tmp_path_factory):
 
 
 def test_a_sphere_is_not_a_body(model, sphere_path):
-    fit = fit_scan(load_scan(sphere_path), model, options=QUICK)
+    fit = fit_scan(load_scan(sphere_path, up="y", units="m"), model, options=QUICK)
     assert not fit.passed and fit.quality["reasons"]
 
 
 def test_fit_save_load_round_trip(model, sphere_path, tmp_path):
-    fit = fit_scan(load_scan(sphere_path), model, options=QUICK)
+    fit = fit_scan(load_scan(sphere_path, up="y", units="m"), model, options=QUICK)
     back = Fit.load(fit.save(tmp_path / "fit.npz"))
     for name in Fit._ARRAYS:
         np.testing.assert_array_equal(getattr(back, name), getattr(fit, name))

@@ -122,9 +122,16 @@ class _Fitter:
         self.rng = np.random.default_rng(options.seed)
         self.pose_init = pose_init
         self.height = float(np.ptp(model.body()[:, 1]))
+        w = options.weights
         extremity = ("hand", "foot", "ball", "neck", "head")
-        sigma = [options.weights.extremity if b.startswith(extremity) else options.weights.pose
-                 for b in self.pose_bones]
+        sigma = []
+        for b in self.pose_bones:
+            if b.startswith(("calf", "lowerarm")):
+                sigma.append([w.pose, w.hinge, w.hinge])   # hinges bend about local X
+            elif b.startswith(extremity):
+                sigma.append([w.extremity] * 3)
+            else:
+                sigma.append([w.pose] * 3)
         self.pose_sigma = np.asarray(sigma)
         index, value = sparse_weights(model.weights)
         self.w_sparse = (jnp.asarray(index), jnp.asarray(value, self.dtype))

@@ -62,8 +62,12 @@ class FitWeights:
     data : metres — expected distance of a good pair.
     point : μ, weight of the point-to-point part of a pair residual.
     pose : radians — θ prior scale (larger = freer joints).
-    extremity : radians — θ prior scale of hands, feet, toes, neck and head, which few pairs
-        constrain and which otherwise twist into local minima.
+    extremity : radians — θ prior scale of feet, neck and head, which few pairs constrain
+        and which otherwise twist into local minima.
+    hinge : radians — prior scale of the two non-flexing axes of knees and elbows (their
+        bones' local Y and Z; they bend about local X). A straight limb's surface barely
+        shows where its joint is, and free twists there trade joint placement for surface
+        detail (measured: knees 8 cm off on a T-pose scan fitting the surface to 2 mm).
     scale : log-units — global scale prior.
     betas : standard deviations — β prior scale (1 = the PCA variances).
     """
@@ -72,6 +76,7 @@ class FitWeights:
     point: float = 0.3
     pose: float = 0.6
     extremity: float = 0.3
+    hinge: float = 0.08
     scale: float = 0.05
     betas: float = 1.0
 
@@ -140,7 +145,7 @@ def _pose_residuals(y, args):
     blended = weights_rows @ transforms
     p = jnp.einsum("nab,nb->na", blended[:, :9].reshape(-1, 3, 3), rest) + blended[:, 9:]
     p = _place(params, p)
-    priors = [(params["pose"] / pose_sigma[:, None]).ravel(), jnp.atleast_1d(params["log_scale"]) / w.scale]
+    priors = [(params["pose"] / pose_sigma).ravel(), jnp.atleast_1d(params["log_scale"]) / w.scale]
     return jnp.concatenate([_pair_residuals(p, pairs, w)] + priors)
 
 
@@ -149,12 +154,13 @@ def solve_pose(model: MorphableModel, pose_index, params, pairs, w_sparse, weigh
                max_steps: int = 5, pose_sigma=None):
     """Pose step of eq. 5: global transform and θ with β fixed (Levenberg–Marquardt).
 
-    ``pose_sigma`` (n_pose_bones,) gives each bone's prior scale in radians (default
-    ``weights.pose`` for all); it is an array, so a schedule over rounds does not recompile.
+    ``pose_sigma`` (n_pose_bones, 3) gives each bone's prior scale per local axis, radians
+    (default ``weights.pose`` everywhere); it is an array, so a schedule over rounds does not
+    recompile.
     Returns the updated parameters and the number of LM steps taken.
     """
     if pose_sigma is None:
-        pose_sigma = jnp.full(len(pose_index), weights.pose, params["pose"].dtype)
+        pose_sigma = jnp.full((len(pose_index), 3), weights.pose, params["pose"].dtype)
     index = pairs[0]
     betas = params["betas"]
     rest = model.mean_vertices[index] + jnp.tensordot(betas, model.basis[:, index], axes=1)
