@@ -49,6 +49,7 @@ import numpy as np
 from ._io import atomic_write_bytes, load_npz, save_npz
 from .assets import Template, bone_frame, load_template
 from .errors import BadInputError
+from .geometry import vertex_normals
 
 __all__ = [
     "SyntheticScan", "make_synthetic_scan", "random_mild_pose", "load_truth", "pose_body",
@@ -376,15 +377,6 @@ def _face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     n = _cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
                vertices[faces[:, 2]] - vertices[faces[:, 0]])
     return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals, (n, 3)."""
-    cross = _cross(vertices[faces[:, 1]] - vertices[faces[:, 0]],
-                   vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    normals = np.stack([np.bincount(faces.ravel(), np.repeat(cross[:, k], 3), len(vertices))
-                        for k in range(3)], axis=1)
-    return normals / np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
 
 
 def jitter_on_surface(vertices: np.ndarray, faces: np.ndarray, surface_vertices: np.ndarray,

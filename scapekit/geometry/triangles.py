@@ -75,8 +75,8 @@ def vertex_normals(vertices, faces):
     """
     v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
     n = np.cross(v1 - v0, v2 - v0)  # length = 2 × area: area weighting for free
-    out = np.zeros_like(vertices, dtype=np.float64)
-    for k in range(3):
-        np.add.at(out, faces[:, k], n)
+    corners = np.asarray(faces).ravel()
+    out = np.stack([np.bincount(corners, np.repeat(n[:, k], 3), len(vertices)) for k in range(3)],
+                   axis=1)
     length = np.linalg.norm(out, axis=1, keepdims=True)
     return np.divide(out, length, out=np.zeros_like(out), where=length > 0)

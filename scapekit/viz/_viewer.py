@@ -182,41 +182,11 @@ def _check_colors(colors: Any, n_verts: int) -> np.ndarray:
 # geometry helpers
 # --------------------------------------------------------------------------
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals of a triangle mesh.
+    """Area-weighted unit vertex normals (zero where no face has area): see
+    :func:`scapekit.geometry.vertex_normals`, which this forwards to."""
+    from ..geometry import vertex_normals as _normals
 
-    Each face contributes its (un-normalised) cross-product normal, whose
-    length is twice the triangle area, to its three vertices; the sums are then
-    normalised.  With counter-clockwise winding seen from outside, the normals
-    point outward.
-
-    Parameters
-    ----------
-    vertices : array_like, shape (n_verts, 3)
-        Vertex positions.
-    faces : array_like of int, shape (n_faces, 3)
-        Triangle vertex indices.
-
-    Returns
-    -------
-    normals : ndarray of float64, shape (n_verts, 3)
-        Unit-length normals.  Vertices that touch no face, or only degenerate
-        (zero-area) faces, get the zero vector instead of NaN.
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces, dtype=np.int64)
-    n_verts = v.shape[0]
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    fn = np.cross(b - a, c - a)  # length = 2 * area -> area weighting
-    idx = f.ravel()
-    normals = np.empty((n_verts, 3), dtype=np.float64)
-    for k in range(3):
-        w = np.repeat(fn[:, k], 3)
-        normals[:, k] = np.bincount(idx, weights=w, minlength=n_verts)
-    length = np.linalg.norm(normals, axis=1)
-    ok = length > 1e-300
-    normals[ok] /= length[ok, None]
-    normals[~ok] = 0.0
-    return normals
+    return _normals(np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64))
 
 
 def _bone_segments(joints: np.ndarray, parents: np.ndarray) -> np.ndarray:
