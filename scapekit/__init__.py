@@ -10,4 +10,13 @@ Deformable Model", on the CC0 MakeHuman assets. The subpackages follow the pipel
 - :mod:`scapekit.viz` — pythreejs viewer and static figures.
 """
 
+import os as _os
+
 __version__ = "0.1.0"
+
+# XLA's CPU backend spreads small ops over a spinning thread pool; on a 2-core machine that is
+# busy with anything else (a notebook kernel, a test runner) that made the fitting solves up to
+# 20x slower in our measurements, while single-threaded they run as fast on an idle machine.
+# Applied only if the user has not set XLA_FLAGS; SCAPEKIT_XLA_THREADS=multi keeps XLA's default.
+if "XLA_FLAGS" not in _os.environ and _os.environ.get("SCAPEKIT_XLA_THREADS") != "multi":
+    _os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"

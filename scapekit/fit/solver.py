@@ -21,8 +21,9 @@ As the paper does, θ and β are solved separately, in alternation:
   only skins the paired vertices (each with its ≤ 6 bone weights): cheap to differentiate.
 - :func:`solve_shape` (β and the translation, θ fixed) is *linear*: bone rotations do not
   depend on β, the rest body and the joints are affine in β, so every posed vertex is affine
-  in β. We form that affine map exactly and solve the regularised least squares with lineax
-  in one step (a Gauss–Newton iteration would land on the same point).
+  in β. We form that affine map exactly and solve the regularised least squares in one
+  step, a Cholesky solve of its normal equations (a Gauss–Newton iteration would land on the
+  same point).
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ from dataclasses import dataclass
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 import numpy as np
 import optimistix as optx
 
@@ -184,7 +184,7 @@ def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weig
     h(β) = h̄ + Hβ are affine, and so are the posed heads h'(β) and the bone translations
     t_l(β) = h'_l(β) − R_l h_l(β). A posed vertex is then p(β) = s·G·q(β) + T with
     q(β) = Σ_l w_l (R_l v(β) + t_l(β)) affine in β: we build its matrix exactly and solve the
-    normal equations of the weighted residuals plus the prior with lineax (Cholesky).
+    normal equations of the weighted residuals plus the prior (Cholesky).
 
     ``prior_gain`` multiplies the β prior and ``damping`` adds ``damping · ||β − β_prev||²``
     (a trust region); both are arrays, so a schedule over rounds does not recompile. Early
@@ -231,6 +231,5 @@ def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weig
     prior = jnp.zeros(n_comp + 3, betas.dtype).at[:n_comp].set(gain / weights.betas**2 + damp)
     AtA = A.T @ A + jnp.diag(prior) + 1e-9 * jnp.eye(n_comp + 3, dtype=betas.dtype)
     rhs = -(A.T @ r0) + jnp.zeros(n_comp + 3, betas.dtype).at[:n_comp].set(damp * betas)
-    operator = lx.MatrixLinearOperator(AtA, lx.positive_semidefinite_tag)
-    x = lx.linear_solve(operator, rhs, lx.Cholesky()).value
+    x = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(AtA), rhs)
     return {**params, "betas": x[:n_comp], "translation": x[n_comp:]}

@@ -1,0 +1,349 @@
+"""Harmonic skin weights on the scan (eq. 7), robust to the meshes real scanners produce.
+
+Feng, Casas & Shapiro §5.2, after Zayer et al. 2005. Every vertex v_a of the fitted model M'
+is paired with its closest *compatible* scan vertex z_b (normals within ``max_angle``, closer
+than ``max_distance``), and w(z_b) = w(v_a) (the mean, when several model vertices pick the
+same z_b). The other scan vertices get the harmonic interpolation of those values,
+
+    L h = 0   on the free vertices,   h = w on the paired ones                      (eq. 7)
+
+with L the cotangent Laplace–Beltrami operator of the scan. One sparse Cholesky factorisation
+serves every bone: the bones are the columns of one right-hand side.
+
+Real scans are not clean manifolds: loose islands (a plinth, floating noise), duplicated
+vertices (unwelded seams), non-manifold edges and zero-area triangles, the inputs on which
+Blender's automatic weights fail with "bone heat weighting failed". Here
+
+* triangles of (numerically) zero area are left out of the Laplacian (their cotangents are
+  undefined), which is also how repeated-index faces vanish;
+* a tiny multiple of the mass matrix is added, ``L + δ M`` with δ = 1e-8 · mean(L_ii) /
+  mean(M_ii), so the system stays positive definite when a cotangent row is degenerate; it
+  moves the weights by ~1e-8, far below anything visible;
+* connected components with no paired vertex (and vertices in no triangle) have no boundary
+  condition: they get the barycentric baseline (closest triangle of M') instead, so every
+  vertex ends with weights in [0, 1] summing to one.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from ..errors import BadInputError
+from ..geometry import cotangent_laplacian, vertex_areas, vertex_normals
+from .transfer import _faces, _points, _weights, barycentric_weights, normalize_rows
+
+__all__ = ["HarmonicSolver", "HarmonicWeights", "harmonic_weights", "compatible_boundary"]
+
+#: a triangle counts as degenerate when 2·area / (longest edge)² is below this (its smallest
+#: angle is then below ~1e-10 rad, where cotangents stop meaning anything).
+DEGENERATE_QUALITY = 1e-10
+
+#: multiple of the (scaled) mass matrix added to the Laplacian; see the module docstring.
+MASS_REGULARIZATION = 1e-8
+
+SOURCE_BOUNDARY, SOURCE_HARMONIC, SOURCE_BARYCENTRIC = 0, 1, 2
+
+
+def _good_faces(vertices, faces):
+    """Mask of triangles with distinct corners and non-negligible area."""
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    double_area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    longest = np.max(np.stack([np.einsum("ij,ij->i", e, e) for e in (b - a, c - b, a - c)]), axis=0)
+    distinct = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])
+    return distinct & (double_area > DEGENERATE_QUALITY * longest) & (longest > 0)
+
+
+class HarmonicSolver:
+    """Harmonic interpolation on a triangle mesh with fixed Dirichlet vertices, factored once.
+
+    Parameters
+    ----------
+    vertices : (n_verts, 3) float array
+    faces : (n_faces, 3) int array
+        May contain degenerate triangles, non-manifold edges and several components.
+    boundary : (n_boundary,) int array
+        Distinct vertices whose values are prescribed; :meth:`solve` takes their values in
+        this order.
+    factorization : {"auto", "cholespy", "splu"}
+        ``"auto"``: CHOLMOD through cholespy (measured fastest: ~3× faster to factor and
+        ~10× faster to solve 53 columns than SuperLU at 100K–200K vertices), SuperLU if
+        cholespy is missing or fails.
+
+    Attributes
+    ----------
+    solvable : (n_verts,) bool array
+        Vertices the solve defines: boundary vertices, and free vertices in a connected
+        component that contains a boundary vertex.
+    n_islands : int
+        Connected components (vertices in no usable triangle count as one each).
+    n_islands_without_boundary : int
+    factor_seconds : float
+    factorization : str
+        What was used.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> V = np.array([[0., 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0], [1, 1, 0], [2, 1, 0]])
+    >>> F = np.array([[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]])
+    >>> h = HarmonicSolver(V, F, [0, 3, 2, 5]).solve(np.array([0., 0, 1, 1]))
+    >>> bool(np.allclose(h[[1, 4]], 0.5, atol=1e-6))
+    True
+    """
+
+    def __init__(self, vertices, faces, boundary, *, factorization="auto"):
+        vertices = _points(vertices, "vertices", "n_verts")
+        faces = _faces(faces, len(vertices))
+        n = len(vertices)
+        boundary = np.asarray(boundary, dtype=np.int64).ravel()
+        if len(boundary) and (boundary.min() < 0 or boundary.max() >= n):
+            raise BadInputError(f"boundary indices should lie in 0..{n - 1}")
+        if len(np.unique(boundary)) != len(boundary):
+            raise BadInputError("boundary indices should be distinct")
+        if factorization not in ("auto", "cholespy", "splu"):
+            raise BadInputError(f"factorization should be 'auto', 'cholespy' or 'splu', "
+                                f"got {factorization!r}")
+        self.n_verts = n
+        self.boundary = boundary
+        good = _good_faces(vertices, faces)
+        self.n_degenerate_faces = int((~good).sum())
+        kept = faces[good]
+
+        # components of the graph of usable triangles; unused vertices are singletons
+        rows = np.concatenate([kept[:, 0], kept[:, 1], kept[:, 2]])
+        cols = np.concatenate([kept[:, 1], kept[:, 2], kept[:, 0]])
+        graph = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        self.n_islands, labels = connected_components(graph, directed=False)
+        has_boundary = np.zeros(self.n_islands, bool)
+        has_boundary[labels[boundary]] = True
+        self.n_islands_without_boundary = int((~has_boundary).sum())
+        is_boundary = np.zeros(n, bool)
+        is_boundary[boundary] = True
+        self.solvable = has_boundary[labels]
+        self.free = np.flatnonzero(self.solvable & ~is_boundary)
+
+        t0 = time.perf_counter()
+        self.factorization = "none"
+        self._solve_free = None
+        if len(self.free):
+            L = cotangent_laplacian(vertices, kept)
+            mass = vertex_areas(vertices, kept)
+            diag = L.diagonal()
+            used = mass > 0
+            delta = MASS_REGULARIZATION * np.abs(diag[used]).mean() / mass[used].mean()
+            A = (L + sp.diags(delta * mass)).tocsr()
+            self._L_fb = A[self.free][:, boundary].tocsr()
+            A_ff = A[self.free][:, self.free].tocsc()
+            self._solve_free, self.factorization = _factor(A_ff, factorization)
+        self.factor_seconds = time.perf_counter() - t0
+
+    def solve(self, values):
+        """Harmonic extension of boundary values.
+
+        Parameters
+        ----------
+        values : (n_boundary,) or (n_boundary, k) float array
+            Values at ``self.boundary`` (in its order), one column per function (bone).
+
+        Returns
+        -------
+        (n_verts,) or (n_verts, k) float array
+            The values on the boundary, the harmonic interpolation on the free vertices of
+            components with a boundary, NaN where ``~self.solvable``.
+        """
+        values = np.asarray(values, dtype=float)
+        vector = values.ndim == 1
+        values = values.reshape(len(values), -1)
+        if len(values) != len(self.boundary):
+            raise BadInputError(f"values should have {len(self.boundary)} rows (one per "
+                                f"boundary vertex), got {len(values)}")
+        out = np.full((self.n_verts, values.shape[1]), np.nan)
+        out[self.boundary] = values
+        if self._solve_free is not None:
+            rhs = -np.asarray(self._L_fb @ values)
+            out[self.free] = self._solve_free(np.ascontiguousarray(rhs))
+        return out[:, 0] if vector else out
+
+
+def _factor(A, which):
+    """A solve function for the SPD matrix A (CSC), by cholespy or SuperLU."""
+    if which in ("auto", "cholespy"):
+        try:
+            from cholespy import CholeskySolverD, MatrixType
+
+            coo = A.tocoo()
+            solver = CholeskySolverD(A.shape[0], coo.row.astype(np.int32), coo.col.astype(np.int32),
+                                     coo.data.astype(np.float64), MatrixType.COO)
+
+            def solve(b):
+                x = np.zeros_like(b)
+                solver.solve(b, x)
+                return x
+
+            return solve, "cholespy"
+        except Exception:  # missing wheel, or CHOLMOD refused the matrix
+            if which == "cholespy":
+                raise
+    from scipy.sparse.linalg import splu
+
+    lu = splu(A, permc_spec="COLAMD")
+    return lu.solve, "splu"
+
+
+@dataclass(frozen=True)
+class HarmonicWeights:
+    """Skin weights of the scan (eq. 7), the stage value rig transfer produces.
+
+    Attributes
+    ----------
+    weights : (n_scan_verts, n_joints) float array
+        In [0, 1], every row summing to one.
+    boundary : (n_boundary,) int array
+        Scan vertices paired with model vertices (sorted).
+    boundary_values : (n_boundary, n_joints) float array
+        Their prescribed weights: the mean of the paired model vertices' weights.
+    source : (n_scan_verts,) int8 array
+        0: boundary vertex, 1: harmonic interpolation, 2: barycentric baseline (an island
+        with no paired vertex, or a vertex in no usable triangle).
+    report : dict
+        ``n_boundary``, ``n_pairs`` (model vertices that found a compatible scan vertex),
+        ``n_islands``, ``n_islands_without_boundary``, ``n_barycentric``,
+        ``n_degenerate_faces``, ``factorization``, ``factor_seconds``, ``solve_seconds``
+        (factor + solve), ``seconds`` (everything).
+    """
+
+    weights: np.ndarray
+    boundary: np.ndarray
+    boundary_values: np.ndarray = field(repr=False)
+    source: np.ndarray = field(repr=False)
+    report: dict = field(default_factory=dict)
+
+
+def compatible_boundary(scan_vertices, scan_normals, model_vertices, model_normals, *,
+                        max_angle=60.0, max_distance=0.05, n_candidates=16):
+    """Each model vertex's closest compatible scan vertex (the pairs C^{M'} of §5.2).
+
+    Parameters
+    ----------
+    scan_vertices, scan_normals : (n_scan_verts, 3) float arrays
+        Unit normals; a zero normal (a vertex in no triangle) is compatible with nothing.
+    model_vertices, model_normals : (n_verts, 3) float arrays
+    max_angle : float
+        Largest angle between the two normals, degrees.
+    max_distance : float
+        Largest pair distance, metres.
+    n_candidates : int
+        Nearest scan vertices examined per model vertex; the closest compatible one among
+        them is taken (none: the model vertex gives no boundary condition).
+
+    Returns
+    -------
+    model_index, scan_index : (n_pairs,) int arrays
+    """
+    k = int(min(n_candidates, len(scan_vertices)))
+    dist, near = cKDTree(scan_vertices).query(model_vertices, k=k, distance_upper_bound=max_distance)
+    dist, near = dist.reshape(len(model_vertices), k), near.reshape(len(model_vertices), k)
+    found = np.isfinite(dist)
+    safe = np.where(found, near, 0)
+    cos = np.einsum("mkd,md->mk", scan_normals[safe], model_normals)
+    ok = found & (cos >= np.cos(np.radians(max_angle)) - 1e-12) & (np.linalg.norm(scan_normals[safe], axis=2) > 0)
+    has = ok.any(axis=1)
+    first = np.argmax(ok, axis=1)  # candidates come sorted by distance
+    model_index = np.flatnonzero(has)
+    return model_index, safe[model_index, first[model_index]]
+
+
+def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, model_weights, *,
+                     max_angle=60.0, max_distance=0.05, n_candidates=16, factorization="auto"):
+    """Smooth skin weights on the scan by harmonic interpolation (eq. 7, Fig. 6 right).
+
+    Parameters
+    ----------
+    scan_vertices : (n_scan_verts, 3) float array
+        The scan Z in the model frame (aligned with M'), metres.
+    scan_faces : (n_scan_faces, 3) int array
+        Its triangles, outward winding. Islands, duplicate vertices, non-manifold edges and
+        zero-area triangles are allowed.
+    model_vertices : (n_verts, 3) float array
+        The fitted model M' (``Fit.vertices``).
+    model_faces : (n_faces, 3) int array
+    model_weights : (n_verts, n_joints) float array or sparse matrix
+        Skin weights of M', rows summing to one.
+    max_angle : float
+        Largest angle between the normals of a model vertex and its scan vertex, degrees
+        (60, as the fit's correspondences): the front of one limb never takes the weights of
+        the back of another.
+    max_distance : float
+        Largest model–scan distance of a pair, metres. 5 cm: well beyond the residual of a
+        converged fit, short of a neighbouring limb.
+    n_candidates : int
+        Nearest scan vertices examined for each model vertex.
+    factorization : {"auto", "cholespy", "splu"}
+        See :class:`HarmonicSolver`.
+
+    Returns
+    -------
+    HarmonicWeights
+        ``.weights`` (n_scan_verts, n_joints), in [0, 1], rows summing to one on every
+        vertex; ``.report`` with counts and timings.
+
+    Notes
+    -----
+    The harmonic values lie in [0, 1] and sum to one already where the cotangent weights are
+    positive (maximum principle, and the all-ones vector is harmonic); obtuse triangles can
+    overshoot slightly, hence the final clip and renormalisation, which leaves boundary
+    vertices untouched.
+    """
+    t_start = time.perf_counter()
+    scan_vertices = _points(scan_vertices, "scan_vertices", "n_scan_verts")
+    scan_faces = _faces(scan_faces, len(scan_vertices), "scan_faces")
+    model_vertices = _points(model_vertices, "model_vertices", "n_verts")
+    model_faces = _faces(model_faces, len(model_vertices), "model_faces")
+    weights_in = _weights(model_weights, len(model_vertices))
+    n_scan, n_joints = len(scan_vertices), weights_in.shape[1]
+
+    model_index, scan_index = compatible_boundary(
+        scan_vertices, vertex_normals(scan_vertices, scan_faces),
+        model_vertices, vertex_normals(model_vertices, model_faces),
+        max_angle=max_angle, max_distance=max_distance, n_candidates=n_candidates)
+    boundary, inverse, counts = np.unique(scan_index, return_inverse=True, return_counts=True)
+    values = np.zeros((len(boundary), n_joints))
+    np.add.at(values, inverse, weights_in[model_index])
+    values /= counts[:, None]
+
+    solver = HarmonicSolver(scan_vertices, scan_faces, boundary, factorization=factorization)
+    t0 = time.perf_counter()
+    h = solver.solve(values)
+    solve_only = time.perf_counter() - t0
+
+    source = np.full(n_scan, SOURCE_HARMONIC, dtype=np.int8)
+    source[boundary] = SOURCE_BOUNDARY
+    weights = np.zeros((n_scan, n_joints))
+    ok = solver.solvable
+    weights[ok] = normalize_rows(h[ok])
+    weights[boundary] = values  # exact, untouched by rounding in the normalisation
+    fallback = ~ok | (weights.sum(axis=1) <= 0)
+    if fallback.any():
+        weights[fallback] = barycentric_weights(scan_vertices[fallback], model_vertices,
+                                                model_faces, weights_in)
+        source[fallback] = SOURCE_BARYCENTRIC
+    report = {
+        "n_boundary": int(len(boundary)),
+        "n_pairs": int(len(model_index)),
+        "n_islands": int(solver.n_islands),
+        "n_islands_without_boundary": int(solver.n_islands_without_boundary),
+        "n_barycentric": int(fallback.sum()),
+        "n_degenerate_faces": int(solver.n_degenerate_faces),
+        "factorization": solver.factorization,
+        "factor_seconds": solver.factor_seconds,
+        "solve_seconds": solver.factor_seconds + solve_only,
+        "seconds": time.perf_counter() - t_start,
+    }
+    return HarmonicWeights(weights=weights, boundary=boundary, boundary_values=values,
+                           source=source, report=report)
