@@ -118,6 +118,48 @@ def cmd_fit(args) -> int:
     return 0
 
 
+def rig_to_glb(scan, rig, path):
+    """Write the rigged scan as a GLB: its own vertices, faces, UVs, texture and colours."""
+    import numpy as np
+
+    from .export import write_glb
+
+    shift = np.asarray(scan.frame.translation)  # metres, Y up, the scan's own placement
+    return write_glb(path, scan.vertices - shift, scan.faces, bone_names=list(rig.bone_names),
+                     parents=rig.parents, joint_positions=rig.joints - shift,
+                     bone_rotations=rig.bone_rotations, weights=rig.weights, uvs=scan.uvs,
+                     texture=scan.texture, vertex_colors=scan.vertex_colors, name="scapekit avatar")
+
+
+def cmd_rig(args) -> int:
+    """Fit, then rig the scan itself (eq. 6 joints, eq. 7 weights) and write a skinned GLB."""
+    from .fit import FitOptions, fit_scan
+    from .model import load_or_build_model
+    from .rig import rig_scan
+    from .scan import load_scan
+
+    out = _check_output_file(Path(args.output), ".glb")
+    save = _check_output_file(Path(args.save_rig), ".npz") if args.save_rig else None
+    tic = time.perf_counter()
+    scan = load_scan(args.scan, units=args.units, up=args.up)
+    if scan.is_point_cloud:
+        raise ScapekitError(f"{args.scan}: a point cloud has no surface to skin; mesh it first")
+    _progress(f"loaded {args.scan}: {scan.n_scan_verts} vertices, {scan.n_scan_faces} faces, "
+              f"units {scan.units}, up {scan.up}")
+    model = load_or_build_model()
+    fit = fit_scan(scan, model, options=FitOptions(seed=args.seed))
+    print(fit.summary(), flush=True)
+    rig = rig_scan(scan, fit, model, method=args.weights, force=args.force)
+    _progress(f"rigged: {len(rig.bone_names)} joints by eq. 6, {rig.method} weights "
+              f"({rig.report.get('weights_s', 0):.1f} s)")
+    rig_to_glb(scan, rig, out)
+    _progress(f"wrote {out} in {time.perf_counter() - tic:.1f} s")
+    if save:
+        rig.save(save)
+        _progress(f"wrote {save}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     """The main job on the bundled data. Today: the model stage (fitting, rigging and
     reshaping join it as they land)."""
@@ -148,6 +190,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="write the result even if the fit fails its check")
     p.add_argument("-v", "--verbose", action="store_true", help="print every ICP round")
     p.set_defaults(func=cmd_fit)
+    p = sub.add_parser("rig", help=cmd_rig.__doc__.splitlines()[0])
+    p.add_argument("scan", help="scan file (.obj .ply .stl .off .glb .gltf)")
+    p.add_argument("-o", "--output", required=True, help="rigged avatar, .glb")
+    p.add_argument("--save-rig", help="also save the rig stage (.npz)")
+    p.add_argument("--weights", choices=["harmonic", "barycentric"], default="harmonic")
+    p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in"], help="override unit detection")
+    p.add_argument("--up", choices=["y", "-y", "z", "-z", "x", "-x"], help="override up-axis detection")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--force", action="store_true", help="rig even if the fit fails its check")
+    p.set_defaults(func=cmd_rig)
     return parser
 
 

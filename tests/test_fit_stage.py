@@ -65,3 +65,25 @@ def test_cli_fit_bad_inputs_exit_2_with_one_line(tmp_path, sphere_path):
         assert r.returncode == 2, (argv, r.stderr)
         assert needle in r.stderr and r.stderr.strip().count("\n") == 0 and "Traceback" not in r.stderr
     assert not list(tmp_path.glob("*.glb"))
+
+
+def test_rig_refuses_a_failed_fit_and_forced_rig_is_valid(model, sphere_path, tmp_path):
+    from scapekit.errors import ScapekitError
+    from scapekit.rig import Rig, rig_scan
+
+    scan = load_scan(sphere_path, up="y", units="m")
+    fit = fit_scan(scan, model, options=QUICK)
+    with pytest.raises(ScapekitError, match="quality check"):
+        rig_scan(scan, fit, model)
+    rig = rig_scan(scan, fit, model, force=True)
+    assert rig.weights.shape == (scan.n_scan_verts, model.n_joints)
+    assert rig.weights.min() >= 0 and np.allclose(rig.weights.sum(axis=1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(rig.joints_for(scan.vertices), rig.joints, atol=1e-5)
+    back = Rig.load(rig.save(tmp_path / "rig.npz"))
+    np.testing.assert_array_equal(back.weights, rig.weights)
+    assert back.bone_names == rig.bone_names
+
+
+def test_cli_rig_output_checked_before_work(tmp_path, sphere_path):
+    r = _cli("rig", str(sphere_path), "-o", str(tmp_path / "missing" / "avatar.glb"))
+    assert r.returncode == 2 and "does not exist" in r.stderr

@@ -13,3 +13,5 @@ from .transfer import barycentric_weights as barycentric_weights
 from .transfer import closest_triangle_barycentrics as closest_triangle_barycentrics
 from .transfer import interpolation_matrix as interpolation_matrix
 from .transfer import transfer_joint_coordinates as transfer_joint_coordinates
+from .stage import Rig as Rig
+from .stage import rig_scan as rig_scan

@@ -1,0 +1,114 @@
+"""The rig stage value: the scan with a skeleton and skin weights, ready to export."""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._io import load_npz, save_npz
+from ..errors import ScapekitError
+
+SCHEMA_VERSION = 1
+
+__all__ = ["Rig", "rig_scan"]
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A scan rigged by transfer from its fit (§5.2), in the model frame (metres, Y up).
+
+    Attributes
+    ----------
+    bone_names : tuple of str
+    parents : (n_joints,) int array
+    joints : (n_joints, 3) float array
+        Rest (bind-pose) joint positions on the scan: eq. 6 coordinates times the scan's
+        vertices, plus the model's learned joint correction.
+    bone_rotations : (n_joints, 3, 3) float array
+        Bind-pose bone frames (the fitted pose applied to the model's rest frames).
+    coordinates : (n_joints, n_scan_verts) float32 array
+        Eq. 6 coordinates: ``coordinates @ scan_vertices + joint_offset`` re-places the joints
+        after any change of the scan (reshaping) with one product.
+    joint_offset : (n_joints, 3) float array
+    weights : (n_scan_verts, n_joints) float32 array
+        Skin weights, rows summing to one (harmonic, eq. 7, or barycentric).
+    method : str
+        ``"harmonic"`` or ``"barycentric"``.
+    report : dict
+    """
+
+    bone_names: tuple
+    parents: np.ndarray
+    joints: np.ndarray
+    bone_rotations: np.ndarray
+    coordinates: np.ndarray = field(repr=False)
+    joint_offset: np.ndarray = field(repr=False)
+    weights: np.ndarray = field(repr=False)
+    method: str = "harmonic"
+    report: dict = field(default_factory=dict)
+
+    def joints_for(self, scan_vertices):
+        """Joints re-placed on a changed scan (same vertices, new positions)."""
+        return self.coordinates @ np.asarray(scan_vertices) + self.joint_offset
+
+    _ARRAYS = ("parents", "joints", "bone_rotations", "coordinates", "joint_offset", "weights")
+
+    def save(self, path: str | os.PathLike) -> Path:
+        header = {"stage": "rig", "schema_version": SCHEMA_VERSION, "bone_names": list(self.bone_names),
+                  "method": self.method, "report": self.report}
+        return save_npz(path, header, {k: np.asarray(getattr(self, k)) for k in self._ARRAYS})
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Rig":
+        header, arrays = load_npz(path, "rig", SCHEMA_VERSION)
+        return cls(**arrays, bone_names=tuple(header["bone_names"]), method=header["method"],
+                   report=header["report"])
+
+
+def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
+    """Carry the fitted model's skeleton and weights onto the scan.
+
+    Joints by eq. 6 (mean-value coordinates of M' interpolated on the scan); weights by eq. 7
+    (harmonic interpolation on the scan) or, with ``method="barycentric"``, the baseline.
+    A fit that failed its quality check is refused unless ``force``.
+    """
+    import jax.numpy as jnp
+
+    from ..model import axis_angle_to_matrix, forward_kinematics
+    from .harmonic import harmonic_weights
+    from .transfer import barycentric_weights, transfer_joint_coordinates
+
+    if not fit.passed and not force:
+        raise ScapekitError("the fit failed its quality check (" + "; ".join(fit.quality["reasons"])
+                            + "); the scan is not rigged — pass force=True / --force to rig it anyway")
+    if method not in ("harmonic", "barycentric"):
+        raise ScapekitError(f"weights method must be 'harmonic' or 'barycentric', got {method!r}")
+    tic = time.perf_counter()
+    V, F = np.asarray(scan.vertices, dtype=np.float64), np.asarray(scan.faces)
+    faces = F if len(F) else None
+    coords = transfer_joint_coordinates(V, faces, fit.vertices, model.faces, model.joint_regressor)
+    # Where eq. 6 would put the joints on M' itself vs where the model puts them (its learned
+    # correction and the skinning of the joints): carried over as a constant offset.
+    offset = fit.joints - model.joint_regressor @ fit.vertices
+    joints = coords @ V + offset
+    joints_s = time.perf_counter() - tic
+
+    tic = time.perf_counter()
+    if method == "harmonic" and faces is not None:
+        result = harmonic_weights(V, F, fit.vertices, model.faces, model.weights)
+        weights, report = result.weights, dict(result.report)
+    else:
+        weights = barycentric_weights(V, fit.vertices, model.faces, model.weights)
+        method, report = "barycentric", {}
+    report.update(joints_s=joints_s, weights_s=time.perf_counter() - tic)
+
+    R, _, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)), jnp.asarray(model.rest_frames),
+                                 jnp.asarray(model.joints(fit.betas)), model.parents)
+    rotations = fit.rotation @ np.asarray(R, dtype=np.float64) @ model.rest_frames
+    return Rig(bone_names=tuple(model.bone_names), parents=np.asarray(model.parents), joints=joints,
+               bone_rotations=rotations, coordinates=coords.astype(np.float32), joint_offset=offset,
+               weights=np.asarray(weights, dtype=np.float32), method=method, report=report)
