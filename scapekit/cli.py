@@ -99,8 +99,10 @@ def cmd_fit(args) -> int:
               f"units {scan.units} ({scan.detected['units']}), up {scan.up} ({scan.detected['up']}), "
               f"height {scan.height:.3f} m")
     from .fit import FitOptions
+    from .model import load_or_build_model
 
-    fit = fit_scan(scan, options=FitOptions(seed=args.seed),
+    model = load_or_build_model()
+    fit = fit_scan(scan, model, options=FitOptions(seed=args.seed),
                    progress=_progress if args.verbose else None)
     _progress(f"fitted in {time.perf_counter() - tic:.1f} s ({fit.info['rounds']} rounds, "
               f"facing {fit.info['yaw_deg']:.0f}°, arms {fit.info['arms']})")
@@ -108,9 +110,7 @@ def cmd_fit(args) -> int:
     if not fit.passed and not args.force:
         raise ScapekitError("the fit failed its quality check (" + "; ".join(fit.quality["reasons"])
                             + "); nothing written — pass --force to write it anyway")
-    from .model import load_or_build_model
-
-    fit_to_glb(fit, load_or_build_model(), out)
+    fit_to_glb(fit, model, out)
     _progress(f"wrote {out}")
     if save:
         fit.save(save)
