@@ -39,7 +39,7 @@ class FitOptions:
 
     max_rounds: int = 24
     min_rounds: int = 8
-    hypothesis_rounds: int = 3
+    hypothesis_rounds: int = 5
     tolerance_mm: float = 0.05
     fraction: float = 0.1
     n_model_pairs: int = 1024
