@@ -166,6 +166,14 @@ def cmd_demo(args) -> int:
     return cmd_model(args)
 
 
+def _scan_options(p, force_help):
+    """Options every command that reads a scan takes."""
+    p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in"], help="override unit detection")
+    p.add_argument("--up", choices=["y", "-y", "z", "-z", "x", "-x"], help="override up-axis detection")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random pair sampling")
+    p.add_argument("--force", action="store_true", help=force_help)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="scapekit", description=__doc__.splitlines()[0])
     parser.add_argument("--debug", action="store_true", help="show tracebacks")
@@ -184,10 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scan", help="scan file (.obj .ply .stl .off .glb .gltf)")
     p.add_argument("-o", "--output", required=True, help="fitted model, .glb")
     p.add_argument("--save-fit", help="also save the fit stage (.npz) for later stages")
-    p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in"], help="override unit detection")
-    p.add_argument("--up", choices=["y", "-y", "z", "-z", "x", "-x"], help="override up-axis detection")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random pair sampling")
-    p.add_argument("--force", action="store_true", help="write the result even if the fit fails its check")
+    _scan_options(p, force_help="write the result even if the fit fails its check")
     p.add_argument("-v", "--verbose", action="store_true", help="print every ICP round")
     p.set_defaults(func=cmd_fit)
     p = sub.add_parser("rig", help=cmd_rig.__doc__.splitlines()[0])
@@ -195,10 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, help="rigged avatar, .glb")
     p.add_argument("--save-rig", help="also save the rig stage (.npz)")
     p.add_argument("--weights", choices=["harmonic", "barycentric"], default="harmonic")
-    p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in"], help="override unit detection")
-    p.add_argument("--up", choices=["y", "-y", "z", "-z", "x", "-x"], help="override up-axis detection")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--force", action="store_true", help="rig even if the fit fails its check")
+    _scan_options(p, force_help="rig even if the fit fails its check")
     p.set_defaults(func=cmd_rig)
     return parser
 
