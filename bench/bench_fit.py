@@ -38,12 +38,10 @@ def main(argv=None):
     from scapekit.fit import FitOptions, fit_scan
     from scapekit.model import load_or_build_model
     from scapekit.scan import load_scan
-    from scapekit.synthetic import load_truth, model_to_file
+    from scapekit.synthetic import load_truth, scored_joints, truth_in_scan_frame
 
     model = load_or_build_model()
-    names = list(model.bone_names)
-    scored = [i for i, n in enumerate(names)
-              if n != "Root" and not n.startswith(("thumb", "index", "middle", "ring", "pinky"))]
+    scored = scored_joints(model.bone_names)
     manifest = json.loads((args.scans / "manifest.json").read_text())
     rows = []
     for case in manifest["cases"]:
@@ -54,7 +52,7 @@ def main(argv=None):
         fit = fit_scan(scan, model, options=FitOptions())
         seconds = time.perf_counter() - tic
         truth = load_truth(args.scans / case["truth"])
-        joints = scan.frame.to_model(model_to_file(truth["true_joints"], case["yaw"], case["up"], case["units"]))
+        joints = truth_in_scan_frame(truth["true_joints"], case, scan)
         joint_mm = 1000 * np.linalg.norm(fit.joints - joints, axis=1)[scored].mean()
         rows.append({"case": case["name"], "verts": scan.n_scan_verts, "noise_mm": case["noise_mm"],
                      "seconds": seconds, "mean_mm": fit.stats["mean_mm"], "p95_mm": fit.stats["p95_mm"],

@@ -32,13 +32,11 @@ def main(argv=None):
     from scapekit.model import load_or_build_model
     from scapekit.rig import barycentric_weights, interpolation_matrix, rig_scan
     from scapekit.scan import load_scan
-    from scapekit.synthetic import load_truth, model_to_file
+    from scapekit.synthetic import load_truth, scored_joints, truth_in_scan_frame
 
     model = load_or_build_model()
     template = load_template()
-    names = list(model.bone_names)
-    scored = [i for i, n in enumerate(names)
-              if n != "Root" and not n.startswith(("thumb", "index", "middle", "ring", "pinky"))]
+    scored = scored_joints(model.bone_names)
     manifest = json.loads((args.scans / "manifest.json").read_text())
     rows = []
     for case in manifest["cases"]:
@@ -50,9 +48,8 @@ def main(argv=None):
         rig = rig_scan(scan, fit, model, force=True)
         rig_s = time.perf_counter() - tic
         truth = load_truth(args.scans / case["truth"])
-        to_loader = lambda p: scan.frame.to_model(model_to_file(p, case["yaw"], case["up"], case["units"]))  # noqa: E731
-        joints = to_loader(truth["true_joints"])
-        true_body = to_loader(truth["true_vertices_model_frame"])
+        joints = truth_in_scan_frame(truth["true_joints"], case, scan)
+        true_body = truth_in_scan_frame(truth["true_vertices_model_frame"], case, scan)
         P, _ = interpolation_matrix(scan.vertices, true_body, template.faces)
         true_w = np.asarray(P @ model.weights)
         bary = barycentric_weights(scan.vertices, fit.vertices, model.faces, model.weights)

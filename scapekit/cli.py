@@ -68,6 +68,14 @@ def _check_output_file(path: Path, suffix: str) -> Path:
     return path
 
 
+def _save_stage(stage, path) -> int:
+    """Save a stage value if the user asked for it (``--save-fit`` / ``--save-rig``)."""
+    if path:
+        stage.save(path)
+        _progress(f"wrote {path}")
+    return 0
+
+
 def fit_to_glb(fit, model, path):
     """Write the fitted model M' as a skinned GLB: metres, Y up, in the scan's own placement."""
     import jax.numpy as jnp
@@ -112,10 +120,7 @@ def cmd_fit(args) -> int:
                             + "); nothing written — pass --force to write it anyway")
     fit_to_glb(fit, model, out)
     _progress(f"wrote {out}")
-    if save:
-        fit.save(save)
-        _progress(f"wrote {save}")
-    return 0
+    return _save_stage(fit, save)
 
 
 def rig_to_glb(scan, rig, path):
@@ -154,10 +159,7 @@ def cmd_rig(args) -> int:
               f"({rig.report.get('weights_s', 0):.1f} s)")
     rig_to_glb(scan, rig, out)
     _progress(f"wrote {out} in {time.perf_counter() - tic:.1f} s")
-    if save:
-        rig.save(save)
-        _progress(f"wrote {save}")
-    return 0
+    return _save_stage(rig, save)
 
 
 def cmd_demo(args) -> int:

@@ -54,7 +54,7 @@ from .geometry import vertex_normals
 __all__ = [
     "SyntheticScan", "make_synthetic_scan", "random_mild_pose", "load_truth", "pose_body",
     "model_to_file", "file_to_model", "retopologise", "degrade", "refine_to",
-    "jitter_on_surface", "flip_edges", "vertex_normals",
+    "jitter_on_surface", "flip_edges", "vertex_normals", "scored_joints", "truth_in_scan_frame",
 ]
 
 SCHEMA_VERSION = 1
@@ -699,3 +699,18 @@ def make_synthetic_scan(seed: int, *, pose="rest", target_verts: int = 100_000,
         units=units, up=up, yaw=yaw, description=description, skeleton=db.skeleton,
     )
 
+
+
+def scored_joints(bone_names) -> list[int]:
+    """Joints a benchmark grades: every bone but the fingers and the skinless floor-level Root."""
+    fingers = ("thumb", "index", "middle", "ring", "pinky")
+    return [i for i, n in enumerate(bone_names) if n != "Root" and not n.startswith(fingers)]
+
+
+def truth_in_scan_frame(points, case: dict, scan) -> np.ndarray:
+    """Ground-truth points (truth model frame) in a loaded scan's model frame.
+
+    ``case`` is a ``bench/data/scans/manifest.json`` entry (its ``yaw``, ``up``, ``units``);
+    the points go to the file's frame, then through the loader's recorded similarity.
+    """
+    return scan.frame.to_model(model_to_file(points, case["yaw"], case["up"], case["units"]))

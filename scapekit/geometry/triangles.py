@@ -73,8 +73,7 @@ def vertex_normals(vertices, faces):
     (n_verts, 3) float array
         Zero for vertices no face touches.
     """
-    v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
-    n = np.cross(v1 - v0, v2 - v0)  # length = 2 × area: area weighting for free
+    n = np.cross(*_edges(vertices, faces))  # length = 2 × area: area weighting for free
     corners = np.asarray(faces).ravel()
     out = np.stack([np.bincount(corners, np.repeat(n[:, k], 3), len(vertices)) for k in range(3)],
                    axis=1)
