@@ -1,0 +1,230 @@
+"""Deformation transfer from the fitted model onto the scan (Sumner & Popović 2004).
+
+Feng, Casas & Shapiro §5.1: the reshaped model M* = M(θ', β*) differs from the fit
+M' = M(θ', β') by a per-triangle deformation; that deformation is carried to the *scan*, whose
+own vertices, faces, UVs and colours are kept. Each scan triangle s is matched to a triangle
+c(s) of M' (closest compatible triangle); the deformation of c(s) is applied to s's gradient;
+the scan vertices are the least-squares (Poisson) solution
+
+    min_X  Σ_s a_s ‖∇_s X − ∇_s X₀ Q_c(s)ᵀ‖²      ⇔      (Gᵀ A G) X = Gᵀ A T(M*)
+
+with G the scan's gradient operator, A its triangle areas, X₀ the scan as it is. The system
+matrix is the scan's cotangent Laplacian; it depends on the scan only, so it is factorised
+once per scan and every reshape is one back-substitution.
+
+**Why the deformation is written by hand, and linear.** Sumner & Popović build Q from a fourth
+vertex along the deformed normal, which makes Q non-linear in M*. Here
+``Q_c = J_c + n'_c n'_cᵀ``: J_c = D*_c E'_c⁺ is the exact in-plane map of triangle c
+(D*, E' the edge matrices of M* and M'), and the normal direction is left unchanged. Scan
+triangles lie almost in the plane of their model triangle (the fit is millimetres away), so
+the normal part hardly acts, and in exchange T is *linear* in M*. M* is itself affine in β
+when θ' is fixed (rotations do not depend on shape; joint positions do, linearly), so the
+reshaped scan is an exactly affine function of β: a slider over a few attribute directions
+is a sum of precomputed scan-sized arrays (:meth:`DeformationTransfer.basis`), not an
+approximation of the solve.
+
+The solve fixes what gradients leave free: each connected component keeps its mean position
+(a 1e-8 multiple of the mass matrix, as in :mod:`scapekit.rig.harmonic`), then the whole scan
+is shifted so its soles (vertices within ``floor_band`` of the lowest point) stay where they
+were: the feet stay on the floor. Scan triangles farther than ``max_distance`` from M'
+(plinths, dust) or with no compatible model triangle move rigidly with their component.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from ..errors import BadInputError
+from ..geometry import gradient_operator, triangle_normals, vertex_areas
+
+__all__ = ["DeformationTransfer", "triangle_correspondence"]
+
+#: a scan triangle whose closest model triangle is farther than this (metres) is not deformed.
+MAX_DISTANCE = 0.05
+#: model triangles whose normal makes more than this angle (degrees) with the scan's are not
+#: compatible.
+MAX_ANGLE = 60.0
+#: candidates tried (nearest model triangle centroids) when the closest one is not compatible.
+CANDIDATES = 16
+MASS_REGULARIZATION = 1e-8
+
+
+def triangle_correspondence(scan_vertices, scan_faces, model_vertices, model_faces, *,
+                            max_distance=MAX_DISTANCE, max_angle=MAX_ANGLE):
+    """The model triangle matched to each scan triangle: closest compatible, or -1.
+
+    The closest triangle of M' to each scan triangle's centroid (libigl's exact AABB query);
+    where its normal disagrees with the scan triangle's by more than ``max_angle`` (an arm
+    touching the torso, the inside of a thigh), the nearest model triangle (by centroid,
+    among ``CANDIDATES``) whose normal agrees is taken instead.
+
+    Returns
+    -------
+    match : (n_scan_faces,) int array
+        Index into ``model_faces``, or -1 for a triangle that matches nothing compatible
+        within ``max_distance``.
+    """
+    import igl
+
+    centroids = scan_vertices[scan_faces].mean(axis=1)
+    scan_n = triangle_normals(scan_vertices, scan_faces)
+    model_n = triangle_normals(model_vertices, model_faces)
+    sq, match, _ = igl.point_mesh_squared_distance(centroids, model_vertices, model_faces.astype(np.int64))
+    match = np.asarray(match, dtype=np.int64)
+    cos_max = np.cos(np.radians(max_angle))
+    bad = np.einsum("ij,ij->i", scan_n, model_n[match]) < cos_max
+    if bad.any():
+        model_c = model_vertices[model_faces].mean(axis=1)
+        dist, cand = cKDTree(model_c).query(centroids[bad], k=CANDIDATES)
+        ok = np.einsum("ikj,ij->ik", model_n[cand], scan_n[bad]) >= cos_max
+        ok &= dist <= max_distance
+        first = np.argmax(ok, axis=1)
+        found = ok[np.arange(len(first)), first]
+        match[np.flatnonzero(bad)] = np.where(found, cand[np.arange(len(first)), first], -1)
+    match[np.sqrt(np.maximum(sq, 0)) > max_distance] = -1
+    return match
+
+
+class DeformationTransfer:
+    """The change M' → M* carried onto a scan, factorised once per scan.
+
+    Parameters
+    ----------
+    scan_vertices : (n_scan_verts, 3) float array
+        The scan, metres, in the model frame (where ``model_vertices`` lie).
+    scan_faces : (n_scan_faces, 3) int array
+    model_vertices : (n_verts, 3) float array
+        M', the fitted model.
+    model_faces : (n_faces, 3) int array
+    floor_band : float
+        Scan vertices within this height (metres) of the lowest one are the soles, kept in
+        place.
+
+    Attributes
+    ----------
+    match : (n_scan_faces,) int array
+        Model triangle of each scan triangle (-1: moved rigidly).
+    report : dict
+        Timings (``correspondence_s``, ``factor_s``), the share of matched triangles, the
+        factorisation used.
+
+    Examples
+    --------
+    The identity change gives the scan back:
+
+    >>> import trimesh
+    >>> s = trimesh.creation.icosphere(2)
+    >>> dt = DeformationTransfer(s.vertices, s.faces, s.vertices, s.faces)
+    >>> bool(np.allclose(dt.apply(s.vertices), s.vertices, atol=1e-9))
+    True
+    """
+
+    def __init__(self, scan_vertices, scan_faces, model_vertices, model_faces, *,
+                 floor_band=0.01, max_distance=MAX_DISTANCE, max_angle=MAX_ANGLE):
+        from ..rig.harmonic import _factor, _good_faces
+        from ..rig.transfer import _faces, _points
+
+        X0 = _points(scan_vertices, "scan vertices", "n_scan_verts")
+        F = _faces(scan_faces, len(X0), "scan faces")
+        V = _points(model_vertices, "model vertices", "n_verts")
+        FM = _faces(model_faces, len(V), "model faces")
+        if len(F) == 0:
+            raise BadInputError("deformation transfer needs a scan with faces; a point cloud "
+                                "cannot be reshaped this way (mesh it first, e.g. Poisson surface "
+                                "reconstruction)")
+        tic = time.perf_counter()
+        good = _good_faces(X0, F)
+        F = F[good]
+        self.n_scan_verts, self.n_model_verts = len(X0), len(V)
+        self.scan_vertices = X0
+        self.match = np.full(len(good), -1, dtype=np.int64)
+        match = triangle_correspondence(X0, F, V, FM, max_distance=max_distance, max_angle=max_angle)
+        self.match[good] = match
+        correspondence_s = time.perf_counter() - tic
+
+        # Per model triangle: E'⁺ (2×3) and the unit normal n'.
+        a, b, c = (V[FM[:, k]] for k in range(3))
+        E = np.stack([b - a, c - a], axis=2)                                  # (m, 3, 2)
+        pinv = np.linalg.solve(np.einsum("mki,mkj->mij", E, E), np.swapaxes(E, 1, 2))  # (m, 2, 3)
+        n_model = triangle_normals(V, FM)
+
+        # Scan gradients Γ_s = ∇_s X₀ (3×3, rows: gradient direction, columns: coordinate).
+        G = gradient_operator(X0, F)
+        area = np.linalg.norm(np.cross(X0[F[:, 1]] - X0[F[:, 0]], X0[F[:, 2]] - X0[F[:, 0]]), axis=1) / 2
+        Gamma = (G @ X0).reshape(-1, 3, 3)
+        matched = match >= 0
+        s = np.flatnonzero(matched)
+        cm = match[matched]
+        # T_s = Γ_s Q_cᵀ = (Γ_s E'⁺ᵀ) D*ᵀ + (Γ_s n) nᵀ, D*ᵀ rows e1* = v_j − v_i, e2* = v_l − v_i.
+        K = np.einsum("sgk,sjk->sgj", Gamma[s], pinv[cm])                     # (ns, 3, 2)
+        rows = (3 * s[:, None] + np.arange(3)[None]).ravel()                  # (ns·3,)
+        i, j, l = (np.repeat(FM[cm, k], 3) for k in range(3))
+        k0, k1 = K[:, :, 0].ravel(), K[:, :, 1].ravel()
+        Kmat = sp.csr_matrix(
+            (np.concatenate([-k0 - k1, k0, k1]), (np.tile(rows, 3), np.concatenate([i, j, l]))),
+            shape=(3 * len(F), len(V)))
+        C = Gamma.copy()                                                       # unmatched: Q = I
+        Gn = np.einsum("sgk,sk->sg", Gamma[s], n_model[cm])
+        C[s] = Gn[:, :, None] * n_model[cm][:, None, :]
+        GtA = (G.T @ sp.diags(np.repeat(area, 3))).tocsr()
+        L = (GtA @ G).tocsc()
+        mass = vertex_areas(X0, F)
+        used = mass > 0
+        delta = MASS_REGULARIZATION * np.abs(L.diagonal()[used]).mean() / max(mass[used].mean(), 1e-300)
+        # Vertices in no usable triangle: pinned where they are (identity rows).
+        pin = np.where(used, delta * mass, 1.0)
+        self._rhs_model = (GtA @ Kmat).tocsr()                                 # (n_scan, n_model)
+        self._rhs_const = GtA @ C.reshape(-1, 3) + pin[:, None] * X0
+        self._pin = pin
+        t1 = time.perf_counter()
+        self._solve, factorization = _factor((L + sp.diags(pin)).tocsc(), "auto")
+        factor_s = time.perf_counter() - t1
+        self.model_vertices = V
+        low = X0[:, 1] <= X0[:, 1].min() + floor_band
+        self.soles = np.flatnonzero(low)
+        self.report = {"correspondence_s": correspondence_s, "factor_s": factor_s,
+                       "setup_s": time.perf_counter() - tic, "factorization": factorization,
+                       "matched_faces": float(matched.mean()),
+                       "degenerate_faces": int((~good).sum())}
+
+    def _fix_floor(self, X, reference):
+        return X + (reference[self.soles] - X[self.soles]).mean(axis=0)
+
+    def apply(self, reshaped_model_vertices):
+        """The scan carried along M' → M*, (n_scan_verts, 3) metres (the full solve)."""
+        M = _check(reshaped_model_vertices, self.n_model_verts)
+        X = self._solve(self._rhs_model @ M + self._rhs_const)
+        return self._fix_floor(X, self.scan_vertices)
+
+    def displacement(self, model_displacements):
+        """Scan displacements for model displacements ΔM* (linear; stacks of them too).
+
+        Parameters
+        ----------
+        model_displacements : (n_verts, 3) or (k, n_verts, 3) float array
+
+        Returns
+        -------
+        (n_scan_verts, 3) or (k, n_scan_verts, 3) float array
+            ``apply(M' + ΔM) − scan`` for each, from one solve with 3k right-hand sides.
+        """
+        D = np.asarray(model_displacements, dtype=np.float64)
+        single = D.ndim == 2
+        D = D[None] if single else D
+        if D.shape[1:] != (self.n_model_verts, 3):
+            raise BadInputError(f"model displacements should be (k, {self.n_model_verts}, 3), got {D.shape}")
+        rhs = self._rhs_model @ np.concatenate(list(D), axis=1)                # (n_scan, 3k)
+        X = self._solve(rhs).reshape(self.n_scan_verts, len(D), 3).transpose(1, 0, 2)
+        X = X - X[:, self.soles].mean(axis=1, keepdims=True)
+        return X[0] if single else X
+
+
+def _check(vertices, n):
+    V = np.asarray(vertices, dtype=np.float64)
+    if V.shape != (n, 3) or not np.isfinite(V).all():
+        raise BadInputError(f"reshaped model vertices should be a finite ({n}, 3) array, got {V.shape}")
+    return V
