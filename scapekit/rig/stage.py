@@ -35,9 +35,9 @@ class Rig:
         after any change of the scan (reshaping) with one product.
     joint_offset : (n_joints, 3) float array
     weights : (n_scan_verts, n_joints) float32 array
-        Skin weights, rows summing to one (harmonic, eq. 7, or barycentric).
+        Skin weights, rows summing to one (harmonic, eq. 7, barycentric, or bone heat).
     method : str
-        ``"harmonic"`` or ``"barycentric"``.
+        ``"harmonic"``, ``"barycentric"`` or ``"boneheat"``.
     report : dict
     """
 
@@ -73,20 +73,23 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
     """Carry the fitted model's skeleton and weights onto the scan.
 
     Joints by eq. 6 (mean-value coordinates of M' interpolated on the scan); weights by eq. 7
-    (harmonic interpolation on the scan) or, with ``method="barycentric"``, the baseline.
+    (harmonic interpolation on the scan) or one of the baselines: ``method="barycentric"``
+    (closest triangle of M') or ``"boneheat"`` (Baran & Popović 2007, from the scan and its
+    bones alone; :func:`scapekit.rig.bone_heat_weights`).
     A fit that failed its quality check is refused unless ``force``.
     """
     import jax.numpy as jnp
 
     from ..model import axis_angle_to_matrix, forward_kinematics
+    from .boneheat import bone_heat_weights
     from .harmonic import harmonic_weights
     from .transfer import barycentric_weights, transfer_joint_coordinates
 
     if not fit.passed and not force:
         raise ScapekitError("the fit failed its quality check (" + "; ".join(fit.quality["reasons"])
                             + "); the scan is not rigged — pass force=True / --force to rig it anyway")
-    if method not in ("harmonic", "barycentric"):
-        raise ScapekitError(f"weights method must be 'harmonic' or 'barycentric', got {method!r}")
+    if method not in ("harmonic", "barycentric", "boneheat"):
+        raise ScapekitError(f"weights method must be 'harmonic', 'barycentric' or 'boneheat', got {method!r}")
     tic = time.perf_counter()
     V, F = np.asarray(scan.vertices, dtype=np.float64), np.asarray(scan.faces)
     faces = F if len(F) else None
@@ -97,18 +100,27 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
     joints = coords @ V + offset
     joints_s = time.perf_counter() - tic
 
+    R, t, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)), jnp.asarray(model.rest_frames),
+                                 jnp.asarray(model.joints(fit.betas)), model.parents)
+    R, t = np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64)
+    rotations = fit.rotation @ R @ model.rest_frames
+
     tic = time.perf_counter()
     if method == "harmonic" and faces is not None:
         result = harmonic_weights(V, F, fit.vertices, model.faces, model.weights)
+        weights, report = result.weights, dict(result.report)
+    elif method == "boneheat" and faces is not None:
+        # bone vectors of M' (posed model tails minus heads) carried onto the scan's joints
+        posed_tails = np.einsum("jab,jb->ja", R, model.tails(fit.betas)) + t
+        tails = joints + fit.scale * posed_tails @ fit.rotation.T + fit.translation - fit.joints
+        result = bone_heat_weights(V, F, joints, tails, deform=np.asarray(model.weights).sum(axis=0) > 0,
+                                   model_vertices=fit.vertices, model_faces=model.faces,
+                                   model_weights=model.weights)
         weights, report = result.weights, dict(result.report)
     else:
         weights = barycentric_weights(V, fit.vertices, model.faces, model.weights)
         method, report = "barycentric", {}
     report.update(joints_s=joints_s, weights_s=time.perf_counter() - tic)
-
-    R, _, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)), jnp.asarray(model.rest_frames),
-                                 jnp.asarray(model.joints(fit.betas)), model.parents)
-    rotations = fit.rotation @ np.asarray(R, dtype=np.float64) @ model.rest_frames
     return Rig(bone_names=tuple(model.bone_names), parents=np.asarray(model.parents), joints=joints,
                bone_rotations=rotations, coordinates=coords.astype(np.float32), joint_offset=offset,
                weights=np.asarray(weights, dtype=np.float32), method=method, report=report)
