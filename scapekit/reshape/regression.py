@@ -125,8 +125,16 @@ class AttributeRegression:
         return cls(names=tuple(header["names"]), info=header["info"], **arrays)
 
 
-def _cv_r2(betas, attributes, folds=5, ridge=1e-6, seed=0):
-    """k-fold cross-validated R² of each attribute as an affine function of β (ridge-regularised)."""
+def _cv_r2(betas, attributes, folds=5, ridges=(1e-6, 1e-3, 1e-2, 1e-1), seed=0):
+    """k-fold cross-validated R² of each attribute as an affine function of β.
+
+    Ridge-regularised (β is whitened, so one scalar suits every component); per attribute the
+    best of ``ridges`` is reported, which matters only when n_components approaches n_bodies.
+    """
+    return np.max([_cv_r2_at(betas, attributes, folds, r, seed) for r in ridges], axis=0)
+
+
+def _cv_r2_at(betas, attributes, folds, ridge, seed):
     n = len(betas)
     order = np.random.default_rng(seed).permutation(n)
     pred = np.empty_like(attributes)

@@ -129,13 +129,13 @@ class DeformationTransfer:
         from ..rig.transfer import _faces, _points
 
         X0 = _points(scan_vertices, "scan vertices", "n_scan_verts")
-        F = _faces(scan_faces, len(X0), "scan faces")
-        V = _points(model_vertices, "model vertices", "n_verts")
-        FM = _faces(model_faces, len(V), "model faces")
-        if len(F) == 0:
+        if len(np.asarray(scan_faces).reshape(-1)) == 0:
             raise BadInputError("deformation transfer needs a scan with faces; a point cloud "
                                 "cannot be reshaped this way (mesh it first, e.g. Poisson surface "
                                 "reconstruction)")
+        F = _faces(scan_faces, len(X0), "scan faces")
+        V = _points(model_vertices, "model vertices", "n_verts")
+        FM = _faces(model_faces, len(V), "model faces")
         tic = time.perf_counter()
         good = _good_faces(X0, F)
         F = F[good]

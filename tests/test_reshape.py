@@ -1,0 +1,172 @@
+"""Reshaping (§5.1): regression, deformation transfer onto a scan, measured changes and targets."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import trimesh
+
+from scapekit.errors import BadInputError, ScapekitError
+from scapekit.fit import Fit
+from scapekit.reshape import (ATTRIBUTES, AttributeRegression, DeformationTransfer, PosedBody, Reshape,
+                              Reshaper, build_regression)
+
+
+def _fit_of(model, betas, pose, passed=True):
+    """A Fit whose M' is exactly the model at (pose, betas), placed by a known similarity."""
+    c, s = np.cos(0.4), np.sin(0.4)
+    rotation = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    base = Fit(pose=pose, betas=betas, rotation=rotation, translation=np.array([0.1, 0.02, -0.05]),
+               scale=1.01, vertices=np.zeros((1, 3)), joints=np.zeros((1, 3)), residuals=np.zeros(1),
+               quality={"passed": passed, "reasons": [] if passed else ["a test says so"]})
+    vertices, joints = PosedBody(model, base)(betas)
+    return Fit(**{**base.__dict__, "vertices": vertices, "joints": joints})
+
+
+@pytest.fixture(scope="module")
+def setup(template):
+    """A model with fewer components than bodies (as the shipped 137 from 1000), so the
+    regression's cross-validated R² means something."""
+    from scapekit.database import synthesize_bodies
+    from scapekit.model import build_model
+
+    database = synthesize_bodies(150, seed=4, template=template)
+    model = build_model(database, template=template, explained=0.95)
+    assert model.n_components < len(database) // 3
+    rng = np.random.default_rng(5)
+    betas = 0.5 * rng.standard_normal(model.n_components)
+    pose = np.zeros((model.n_joints, 3))
+    names = list(model.bone_names)
+    pose[names.index("calf_l")] = [0.25, 0, 0]
+    pose[names.index("upperarm_r")] = [0, 0, 0.2]
+    fit = _fit_of(model, betas, pose)
+    mesh = trimesh.Trimesh(fit.vertices, model.faces, process=False).subdivide()
+    scan = SimpleNamespace(vertices=np.asarray(mesh.vertices), faces=np.asarray(mesh.faces))
+    regression = build_regression(model, database)
+    return SimpleNamespace(fit=fit, scan=scan, regression=regression, model=model)
+
+
+@pytest.fixture(scope="module")
+def reshaper(setup):
+    from scapekit.rig import rig_scan
+
+    rig = rig_scan(setup.scan, setup.fit, setup.model, method="barycentric")
+    return Reshaper(setup.scan, setup.fit, setup.model, setup.regression, rig)
+
+
+def test_posed_body_is_affine_in_betas(setup, rng):
+    body = PosedBody(setup.model, setup.fit)
+    b0, d = setup.fit.betas, rng.standard_normal(setup.model.n_components)
+    (m0, j0), (m1, j1), (m2, j2) = body(b0), body(b0 + d), body(b0 + 2 * d)
+    np.testing.assert_allclose(m2 - m1, m1 - m0, atol=1e-12)
+    np.testing.assert_allclose(j2 - j1, j1 - j0, atol=1e-12)
+
+
+def test_identity_transfer_gives_the_scan_back(setup):
+    dt = DeformationTransfer(setup.scan.vertices, setup.scan.faces, setup.fit.vertices, setup.model.faces)
+    assert dt.report["matched_faces"] > 0.99
+    np.testing.assert_allclose(dt.apply(setup.fit.vertices), setup.scan.vertices, atol=1e-9)
+
+
+def test_transfer_is_linear_and_keeps_the_soles(setup, rng):
+    dt = DeformationTransfer(setup.scan.vertices, setup.scan.faces, setup.fit.vertices, setup.model.faces)
+    a, b = (0.01 * rng.standard_normal(setup.fit.vertices.shape) for _ in range(2))
+    da, db, dab = dt.displacement(np.stack([a, b, a + b]))
+    np.testing.assert_allclose(dab, da + db, atol=1e-12)
+    np.testing.assert_allclose(dt.apply(setup.fit.vertices + a) - setup.scan.vertices, da, atol=1e-9)
+    np.testing.assert_allclose(da[dt.soles].mean(axis=0), 0.0, atol=1e-12)
+
+
+def test_a_scaled_model_scales_the_scan(setup):
+    """M* = 1.05 M' (about the soles): the scan follows to well under a millimetre."""
+    dt = DeformationTransfer(setup.scan.vertices, setup.scan.faces, setup.fit.vertices, setup.model.faces)
+    X = dt.apply(1.05 * setup.fit.vertices)
+    expected = 1.05 * setup.scan.vertices
+    expected += (setup.scan.vertices[dt.soles] - expected[dt.soles]).mean(axis=0)
+    assert np.abs(X - expected).max() < 5e-4
+
+
+def test_regression_explains_the_attributes(setup, tmp_path):
+    reg = setup.regression
+    assert reg.names == ATTRIBUTES
+    assert np.all(reg.r2 > 0.9), dict(zip(reg.names, reg.r2))
+    # f is the minimum-norm inverse when γ is near-linear in β: f's change reproduces Δγ on V'(β)
+    from scapekit.reshape import measure_attributes
+
+    b = setup.regression.mean_betas
+    d = np.array([2.0, 0, 0, 0, 0, 0])
+    before, after = measure_attributes(setup.model.body(np.stack([b, b + reg.delta_betas(d)])))
+    assert abs((after - before)[0] - 2.0) < 0.5
+    back = AttributeRegression.load(reg.save(tmp_path / "regression.npz"))
+    np.testing.assert_array_equal(back.coef, reg.coef)
+    assert back.names == reg.names
+
+
+def test_zero_change_is_the_identity(reshaper, setup):
+    r = reshaper.reshape({})
+    np.testing.assert_allclose(r.vertices, setup.scan.vertices, atol=1e-8)
+    np.testing.assert_allclose(r.betas, setup.fit.betas, atol=1e-12)
+
+
+def test_height_changes_monotonically_and_others_are_held(reshaper):
+    heights = []
+    for d in (-4.0, -2.0, 2.0, 4.0):
+        r = reshaper.reshape({"height": d})
+        err = r.error_cm()
+        assert max(abs(v) for v in err.values()) < 0.1, err
+        assert r.achieved["height"] - r.before["height"] == pytest.approx(d, abs=0.1)
+        heights.append(r.achieved["height"])
+    assert np.all(np.diff(heights) > 0)
+
+
+def test_target_mode_converges(reshaper):
+    target = {"height": reshaper.before[0] + 3.0, "hip": reshaper.before[3] - 1.0}
+    r = reshaper.reshape(targets=target)
+    assert r.achieved["height"] == pytest.approx(target["height"], abs=0.1)
+    assert r.achieved["hip"] == pytest.approx(target["hip"], abs=0.1)
+
+
+def test_preview_is_the_full_solve(reshaper, setup):
+    d = np.array([2.0, 0.5, -0.5, 1.0, 1.0, -1.0])
+    X, joints = reshaper.preview(d)
+    full = reshaper.transfer.apply(reshaper.body(setup.fit.betas + reshaper.directions @ d)[0])
+    assert np.abs(X - full).max() < 1e-7
+    np.testing.assert_allclose(joints, reshaper.rig.joints_for(X), atol=1e-7)
+    got = reshaper.measure(X)
+    for i, name in enumerate(ATTRIBUTES):
+        assert got[name] - reshaper.before[i] == pytest.approx(d[i], abs=0.3)
+
+
+def test_correlated_change_moves_limbs_with_height(reshaper):
+    r = reshaper.reshape({"height": 3.0}, correlated=True)
+    assert r.achieved["height"] - r.before["height"] == pytest.approx(3.0, abs=0.1)
+    assert r.achieved["leg_length"] > r.before["leg_length"] + 0.5
+
+
+def test_reshape_saves_and_loads(reshaper, tmp_path):
+    r = reshaper.reshape({"arm_length": 1.0})
+    back = Reshape.load(r.save(tmp_path / "reshape.npz"))
+    np.testing.assert_array_equal(back.vertices, r.vertices)
+    assert back.achieved == r.achieved
+
+
+def test_bad_requests_are_refused_plainly(reshaper):
+    with pytest.raises(BadInputError, match="valid attributes: height, weight"):
+        reshaper.reshape({"wingspan": 3})
+    with pytest.raises(BadInputError, match="outside what the database spans"):
+        reshaper.reshape({"height": 500})
+    with pytest.raises(BadInputError, match="either a change or a target"):
+        reshaper.reshape({"height": 1}, {"height": 170})
+    with pytest.raises(BadInputError, match="finite"):
+        reshaper.reshape({"height": float("nan")})
+
+
+def test_a_failed_fit_is_not_reshaped(setup):
+    failed = Fit(**{**setup.fit.__dict__, "quality": {"passed": False, "reasons": ["a test says so"]}})
+    with pytest.raises(ScapekitError, match="a test says so"):
+        Reshaper(setup.scan, failed, setup.model, setup.regression)
+
+
+def test_a_point_cloud_cannot_be_reshaped(setup):
+    with pytest.raises(BadInputError, match="point cloud"):
+        DeformationTransfer(setup.scan.vertices, np.zeros((0, 3), int), setup.fit.vertices, setup.model.faces)
