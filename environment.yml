@@ -21,4 +21,11 @@ dependencies:
   - nbclient=0.11.0
   - ipykernel=7.4.0
   - pytest=9.2.0
+  - dask=2026.11.0
+  - distributed=2026.11.0
+  - pillow=13.0.0
   - pip
+  - pip:
+    - libigl==2.6.3
+    - cholespy==2.2.0
+    - pygltflib==1.16.5

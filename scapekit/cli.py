@@ -1,7 +1,9 @@
 """The ``scapekit`` command line.
 
 Exit codes: 0 success, 2 bad input (one line saying what is wrong and what to do), 1 an
-internal failure (``--debug`` shows the traceback).
+internal failure. ``--debug`` (before or after the command) shows the traceback of either.
+Defects in a scan that are worked around are printed as ``scapekit: warning: ...`` lines on
+stderr; no output file is left behind by a command that fails.
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ import argparse
 import sys
 import time
 import traceback
+import warnings
 from pathlib import Path
 
 from .errors import ScapekitError
@@ -55,6 +58,7 @@ def cmd_model(args) -> int:
 def _check_output_file(path: Path, suffix: str) -> Path:
     """Fail before any work if the output cannot be written."""
     import os
+    import tempfile
 
     if path.suffix.lower() != suffix:
         raise ScapekitError(f"{path}: the output must be a {suffix} file")
@@ -65,15 +69,48 @@ def _check_output_file(path: Path, suffix: str) -> Path:
         raise ScapekitError(f"cannot write {path}: no write permission in {folder}")
     if path.is_dir():
         raise ScapekitError(f"{path} is a folder; give a file name")
+    try:  # permission bits do not bind root, and some folders refuse files anyway: try one
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".scapekit-probe-"):
+            pass
+    except OSError as exc:
+        raise ScapekitError(f"cannot write {path}: {exc.strerror or exc} in {folder}; "
+                            "choose another -o") from None
     return path
+
+
+def _load_scan(args):
+    """Load ``args.scan`` with the scan options and print what the loader worked around."""
+    from .scan import load_scan
+
+    scan = load_scan(args.scan, units=args.units, up=args.up, max_faces=args.max_faces)
+    for line in scan.warnings:
+        print(f"scapekit: warning: {line}", file=sys.stderr, flush=True)
+    return scan
+
+
+def _write_outputs(*writes) -> int:
+    """Run each ``(path, write)`` (paths may be None: not asked for); when one fails, remove
+    those already written, so a command leaves all its outputs or none."""
+    done = []
+    try:
+        for path, write in writes:
+            if path:
+                write(path)
+                done.append(Path(path))
+                _progress(f"wrote {path}")
+    except BaseException as exc:
+        for written in done:
+            written.unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise ScapekitError(f"cannot write {path}: {exc.strerror or exc}; nothing was "
+                                "written") from exc
+        raise
+    return 0
 
 
 def _save_stage(stage, path) -> int:
     """Save a stage value if the user asked for it (``--save-fit`` / ``--save-rig``)."""
-    if path:
-        stage.save(path)
-        _progress(f"wrote {path}")
-    return 0
+    return _write_outputs((path, stage.save))
 
 
 def fit_to_glb(fit, model, path):
@@ -97,12 +134,11 @@ def fit_to_glb(fit, model, path):
 def cmd_fit(args) -> int:
     """Fit the morphable model to a scan (no landmarks) and write it as a skinned GLB."""
     from .fit import fit_scan
-    from .scan import load_scan
 
     out = _check_output_file(Path(args.output), ".glb")
     save = _check_output_file(Path(args.save_fit), ".npz") if args.save_fit else None
     tic = time.perf_counter()
-    scan = load_scan(args.scan, units=args.units, up=args.up)
+    scan = _load_scan(args)
     _progress(f"loaded {args.scan}: {scan.n_scan_verts} vertices, {scan.n_scan_faces} faces, "
               f"units {scan.units} ({scan.detected['units']}), up {scan.up} ({scan.detected['up']}), "
               f"height {scan.height:.3f} m")
@@ -118,9 +154,7 @@ def cmd_fit(args) -> int:
     if not fit.passed and not args.force:
         raise ScapekitError("the fit failed its quality check (" + "; ".join(fit.quality["reasons"])
                             + "); nothing written — pass --force to write it anyway")
-    fit_to_glb(fit, model, out)
-    _progress(f"wrote {out}")
-    return _save_stage(fit, save)
+    return _write_outputs((out, lambda path: fit_to_glb(fit, model, path)), (save, fit.save))
 
 
 def rig_to_glb(scan, rig, path):
@@ -141,12 +175,11 @@ def cmd_rig(args) -> int:
     from .fit import FitOptions, fit_scan
     from .model import load_or_build_model
     from .rig import rig_scan
-    from .scan import load_scan
 
     out = _check_output_file(Path(args.output), ".glb")
     save = _check_output_file(Path(args.save_rig), ".npz") if args.save_rig else None
     tic = time.perf_counter()
-    scan = load_scan(args.scan, units=args.units, up=args.up)
+    scan = _load_scan(args)
     if scan.is_point_cloud:
         raise ScapekitError(f"{args.scan}: a point cloud has no surface to skin; mesh it first")
     _progress(f"loaded {args.scan}: {scan.n_scan_verts} vertices, {scan.n_scan_faces} faces, "
@@ -157,9 +190,85 @@ def cmd_rig(args) -> int:
     rig = rig_scan(scan, fit, model, method=args.weights, force=args.force)
     _progress(f"rigged: {len(rig.bone_names)} joints by eq. 6, {rig.method} weights "
               f"({rig.report.get('weights_s', 0):.1f} s)")
-    rig_to_glb(scan, rig, out)
+    _progress(f"done in {time.perf_counter() - tic:.1f} s")
+    return _write_outputs((out, lambda path: rig_to_glb(scan, rig, path)), (save, rig.save))
+
+
+def _rigged_reshaper(args, scan):
+    """Fit, rig and set up reshaping for a loaded scan (the common head of reshape and stimuli)."""
+    from .fit import FitOptions, fit_scan
+    from .model import load_or_build_model
+    from .reshape import Reshaper, load_or_build_regression
+    from .rig import rig_scan
+
+    if scan.is_point_cloud:
+        raise ScapekitError(f"{args.scan}: a point cloud has no surface to reshape; mesh it first")
+    model = load_or_build_model()
+    fit = fit_scan(scan, model, options=FitOptions(seed=args.seed))
+    print(fit.summary(), flush=True)
+    rig = rig_scan(scan, fit, model, force=args.force)
+    regression = load_or_build_regression(model, progress=_progress)
+    return Reshaper(scan, fit, model, regression, rig, force=args.force), rig
+
+
+def _attribute_table(result) -> str:
+    lines = [f"{'attribute':<12} {'before':>8} {'asked':>8} {'achieved':>9}   (cm)"]
+    for k in result.requested:
+        lines.append(f"{k:<12} {result.before[k]:8.2f} {result.requested[k]:8.2f} {result.achieved[k]:9.2f}")
+    return "\n".join(lines)
+
+
+def cmd_reshape(args) -> int:
+    """Reshape the scan itself by attribute changes or targets (cm) and write an animated GLB."""
+    from .export._avatar import AvatarParts, write_avatar
+    from .reshape.stimuli import parse_change
+    from .scan import load_scan
+
+    out = _check_output_file(Path(args.output), ".glb")
+    save = _check_output_file(Path(args.save_reshape), ".npz") if args.save_reshape else None
+    deltas = dict(parse_change(s) for s in args.set or [])
+    targets = dict(parse_change(s) for s in args.target or [])
+    if not deltas and not targets:
+        raise ScapekitError("nothing to change: give --set NAME=CM (a change) or --target NAME=CM")
+    tic = time.perf_counter()
+    scan = load_scan(args.scan, units=args.units, up=args.up)
+    reshaper, rig = _rigged_reshaper(args, scan)
+    result = reshaper.reshape(deltas, targets, correlated=args.correlated)
+    print(_attribute_table(result), flush=True)
+    if "warning" in result.report:
+        _progress("warning: " + result.report["warning"])
+    write_avatar(out, AvatarParts.from_rig(scan, rig), result.vertices, result.joints)
     _progress(f"wrote {out} in {time.perf_counter() - tic:.1f} s")
-    return _save_stage(rig, save)
+    return _save_stage(result, save)
+
+
+def cmd_stimuli(args) -> int:
+    """Write a grid of reshaped variants (GLB + front/side PNG each) and a manifest CSV."""
+    from .export._avatar import AvatarParts
+    from .reshape.stimuli import make_stimuli, parse_grid
+    from .scan import load_scan
+
+    out = Path(args.output)
+    if not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise ScapekitError(f"cannot write into {out}: folder {out.parent} does not exist; create it first")
+    if out.exists() and not out.is_dir():
+        raise ScapekitError(f"{out} is a file; give a folder for the stimuli")
+    grids = [parse_grid(g) for g in args.grid or []]
+    if not grids:
+        raise ScapekitError("no variants: give at least one --grid NAME=START:STOP:STEP")
+    from .reshape.stimuli import MAX_VARIANTS, grid_variants
+
+    n = len(grid_variants(grids))
+    if n > MAX_VARIANTS and not args.yes:
+        raise ScapekitError(f"the grid makes {n} variants (more than {MAX_VARIANTS}); pass --yes to write them all")
+    tic = time.perf_counter()
+    scan = load_scan(args.scan, units=args.units, up=args.up)
+    reshaper, rig = _rigged_reshaper(args, scan)
+    rows = make_stimuli(reshaper, AvatarParts.from_rig(scan, rig), grids, out, correlated=args.correlated,
+                        scheduler=args.scheduler, workers=args.workers, allow_many=args.yes, seed=args.seed,
+                        progress=_progress)
+    _progress(f"wrote {len(rows)} variants and {out / 'manifest.csv'} in {time.perf_counter() - tic:.1f} s")
+    return 0
 
 
 def cmd_demo(args) -> int:
@@ -170,10 +279,12 @@ def cmd_demo(args) -> int:
 
 def _scan_options(p, force_help):
     """Options every command that reads a scan takes."""
-    p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in"], help="override unit detection")
+    p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in", "km"], help="override unit detection")
     p.add_argument("--up", choices=["y", "-y", "z", "-z", "x", "-x"], help="override up-axis detection")
     p.add_argument("--seed", type=int, default=0, help="seed of the random pair sampling")
     p.add_argument("--force", action="store_true", help=force_help)
+    p.add_argument("--max-faces", type=int, default=3_000_000, metavar="N",
+                   help="refuse scans with more triangles than this (default 3,000,000)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -204,26 +315,66 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", choices=["harmonic", "barycentric"], default="harmonic")
     _scan_options(p, force_help="rig even if the fit fails its check")
     p.set_defaults(func=cmd_rig)
+    p = sub.add_parser("reshape", help=cmd_reshape.__doc__.splitlines()[0])
+    p.add_argument("scan", help="scan file (.obj .ply .stl .off .glb .gltf)")
+    p.add_argument("-o", "--output", required=True, help="reshaped avatar, .glb")
+    p.add_argument("--set", action="append", metavar="NAME=CM",
+                   help="change an attribute by CM centimetres, e.g. height=+10 (repeatable)")
+    p.add_argument("--target", action="append", metavar="NAME=CM",
+                   help="set an attribute to CM centimetres, e.g. height=180 (repeatable)")
+    p.add_argument("--correlated", action="store_true",
+                   help="let attributes not named follow the database's correlations (default: held)")
+    p.add_argument("--save-reshape", help="also save the reshape stage (.npz)")
+    _scan_options(p, force_help="reshape even if the fit fails its check")
+    p.set_defaults(func=cmd_reshape)
+    p = sub.add_parser("stimuli", help=cmd_stimuli.__doc__.splitlines()[0])
+    p.add_argument("scan", help="scan file (.obj .ply .stl .off .glb .gltf)")
+    p.add_argument("-o", "--output", required=True, help="output folder (created; resumed if present)")
+    p.add_argument("--grid", action="append", metavar="NAME=START:STOP:STEP",
+                   help="centimetre changes of one attribute, e.g. height=-10:10:5 or hip=-2,0,2 (repeatable)")
+    p.add_argument("--correlated", action="store_true", help="as for reshape")
+    p.add_argument("--workers", type=int, help="local writer processes (default 2; 1 = in this process)")
+    p.add_argument("--scheduler", help="Dask scheduler address; the variants are written on that cluster")
+    p.add_argument("--yes", action="store_true", help="allow a grid of more than 100 variants")
+    _scan_options(p, force_help="make stimuli even if the fit fails its check")
+    p.set_defaults(func=cmd_stimuli)
+    for p in sub.choices.values():  # `scapekit fit SCAN --debug` works as well
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     return parser
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"scapekit: warning: {' '.join(str(message).split())}", file=sys.stderr, flush=True)
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except ScapekitError as exc:
-        print(f"scapekit: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("scapekit: interrupted", file=sys.stderr)
-        return 130
-    except Exception as exc:  # an internal failure, not the user's
-        if args.debug:
-            traceback.print_exc()
-        print(f"scapekit: internal error: {type(exc).__name__}: {exc} (rerun with --debug "
-              "for the traceback)", file=sys.stderr)
-        return 1
+    with warnings.catch_warnings():
+        if not args.debug:
+            warnings.showwarning = _one_line_warning
+        try:
+            return args.func(args)
+        except ScapekitError as exc:
+            if args.debug:
+                traceback.print_exc()
+            print(f"scapekit: error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
+        except MemoryError:
+            if args.debug:
+                traceback.print_exc()
+            print("scapekit: error: out of memory; decimate the scan or lower --max-faces",
+                  file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("scapekit: interrupted", file=sys.stderr)
+            return 130
+        except Exception as exc:  # an internal failure, not the user's
+            if args.debug:
+                traceback.print_exc()
+            print(f"scapekit: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
+                  "(rerun with --debug for the traceback)", file=sys.stderr)
+            return 1
 
 
 if __name__ == "__main__":

@@ -170,3 +170,110 @@ def test_a_failed_fit_is_not_reshaped(setup):
 def test_a_point_cloud_cannot_be_reshaped(setup):
     with pytest.raises(BadInputError, match="point cloud"):
         DeformationTransfer(setup.scan.vertices, np.zeros((0, 3), int), setup.fit.vertices, setup.model.faces)
+
+
+# ---------------------------------------------------------------------------- stimuli batches
+@pytest.fixture(scope="module")
+def parts(reshaper, setup):
+    from scapekit.export._avatar import AvatarParts
+
+    rig = reshaper.rig
+    return AvatarParts(faces=setup.scan.faces, bone_names=tuple(rig.bone_names), parents=rig.parents,
+                       bone_rotations=rig.bone_rotations, weights=rig.weights, shift=np.zeros(3),
+                       animate=False)
+
+
+def test_grid_parsing():
+    from scapekit.reshape.stimuli import grid_variants, parse_change, parse_grid
+
+    assert parse_grid("height=-10:10:5") == ("height", [-10.0, -5.0, 0.0, 5.0, 10.0])
+    assert parse_grid("hip=-2,0,3.5") == ("hip", [-2.0, 0.0, 3.5])
+    assert parse_change("weight=+3") == ("weight", 3.0)
+    v = grid_variants([("height", [-1.0, 1.0]), ("hip", [0.0, 2.0])])
+    assert v == [{"height": -1.0, "hip": 0.0}, {"height": -1.0, "hip": 2.0},
+                 {"height": 1.0, "hip": 0.0}, {"height": 1.0, "hip": 2.0}]
+    for bad, message in (("height", "NAME="), ("girth=1:2:1", "valid attributes"),
+                         ("height=5:1:1", "START <= STOP"), ("height=1:5:0", "positive STEP"),
+                         ("height=abc", "NAME=START")):
+        with pytest.raises(BadInputError, match=message):
+            parse_grid(bad)
+    with pytest.raises(BadInputError, match="one --grid"):
+        grid_variants([("height", [1.0]), ("height", [2.0])])
+
+
+def _files(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_stimuli_manifest_matches_the_files_and_resumes(reshaper, parts, tmp_path):
+    import csv
+    import hashlib
+
+    from scapekit.reshape.stimuli import make_stimuli
+
+    grids = [("height", [-2.0, 2.0]), ("hip", [0.0, 1.0])]
+    out = tmp_path / "stimuli"
+    rows = make_stimuli(reshaper, parts, grids, out, workers=1)
+    assert len(rows) == 4
+    with (out / "manifest.csv").open() as handle:
+        listed = list(csv.DictReader(handle))
+    assert [r["variant"] for r in listed] == [r["variant"] for r in rows]
+    written = {p.name for p in out.iterdir()} - {"manifest.csv"}
+    assert written == {r[k] for r in listed for k in ("glb", "png")}
+    for r in listed:
+        assert hashlib.sha256((out / r["glb"]).read_bytes()).hexdigest() == r["glb_sha256"]
+        assert abs(float(r["achieved_height_cm"]) - float(r["requested_height_cm"])) < 0.1
+        assert abs(float(r["achieved_hip_cm"]) - float(r["requested_hip_cm"])) < 0.1
+    first = _files(out)
+
+    # a run killed half-way: one variant's files gone, a temporary left behind
+    (out / listed[2]["png"]).unlink()
+    (out / f".{listed[3]['glb']}.abc.tmp").write_bytes(b"partial")
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    make_stimuli(reshaper, parts, grids, out, workers=1)
+    assert _files(out) == first  # byte-identical, temporaries gone
+    after = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    assert after[listed[0]["glb"]] == before[listed[0]["glb"]]  # complete variants not redone
+
+
+def test_stimuli_on_a_dask_cluster_match_local(reshaper, parts, tmp_path):
+    from distributed import Client, LocalCluster
+
+    from scapekit.reshape.stimuli import make_stimuli
+
+    grids = [("arm_length", [-1.0, 1.0])]
+    make_stimuli(reshaper, parts, grids, tmp_path / "local", workers=1)
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster, Client(cluster) as client:
+        make_stimuli(reshaper, parts, grids, tmp_path / "dask", scheduler=client)
+    assert _files(tmp_path / "local") == _files(tmp_path / "dask")
+
+
+def test_stimuli_refuse_large_grids_and_bad_requests(reshaper, parts, tmp_path):
+    from scapekit.reshape.stimuli import MAX_VARIANTS, make_stimuli
+
+    big = [("height", list(np.linspace(-1, 1, MAX_VARIANTS + 1)))]
+    with pytest.raises(BadInputError, match="--yes"):
+        make_stimuli(reshaper, parts, big, tmp_path / "big", workers=1)
+    with pytest.raises(BadInputError, match="outside what the database spans"):
+        make_stimuli(reshaper, parts, [("height", [0.0, 400.0])], tmp_path / "far", workers=1)
+    assert not (tmp_path / "big").exists() and not (tmp_path / "far").exists()
+
+
+def test_cli_refuses_bad_requests_before_any_work(tmp_path, capsys):
+    from scapekit.cli import main
+
+    scan = tmp_path / "scan.ply"
+    trimesh.creation.icosphere().export(scan)
+    out = tmp_path / "out.glb"
+    cases = [(["reshape", str(scan), "-o", str(out), "--set", "wingspan=3"], "valid attributes"),
+             (["reshape", str(scan), "-o", str(out)], "nothing to change"),
+             (["reshape", str(scan), "-o", str(out), "--set", "height=tall"], "NAME=CENTIMETRES"),
+             (["reshape", str(scan), "-o", str(tmp_path / "missing" / "o.glb"), "--set", "height=1"],
+              "does not exist"),
+             (["stimuli", str(scan), "-o", str(tmp_path / "s"), "--grid", "height=-100:100:1"], "--yes"),
+             (["stimuli", str(scan), "-o", str(tmp_path / "s")], "no variants")]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err, err
+    assert not out.exists() and not (tmp_path / "s").exists()

@@ -1,0 +1,67 @@
+"""A rigged scan — or a reshaped variant of it — written as an animated GLB.
+
+:class:`AvatarParts` holds what every variant of one scan shares (faces, UVs, texture, colours,
+skeleton, weights): plain arrays, so a batch can send it once to each worker process or Dask
+worker and then only ship the new vertex and joint positions per variant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["AvatarParts", "write_avatar"]
+
+
+@dataclass(frozen=True)
+class AvatarParts:
+    """The shared, picklable parts of a rigged scan's GLB.
+
+    Positions given to :func:`write_avatar` are in the model frame (metres, Y up); ``shift``
+    (the loader's translation) is subtracted so the avatar keeps the scan's own placement.
+    """
+
+    faces: np.ndarray
+    bone_names: tuple
+    parents: np.ndarray
+    bone_rotations: np.ndarray
+    weights: np.ndarray
+    shift: np.ndarray
+    uvs: np.ndarray | None = None
+    texture: np.ndarray | None = None
+    vertex_colors: np.ndarray | None = None
+    animate: bool = True
+
+    @classmethod
+    def from_rig(cls, scan, rig, *, animate=True) -> "AvatarParts":
+        texture = None if scan.texture is None else np.asarray(scan.texture)
+        return cls(faces=np.asarray(scan.faces), bone_names=tuple(rig.bone_names),
+                   parents=np.asarray(rig.parents), bone_rotations=np.asarray(rig.bone_rotations),
+                   weights=np.asarray(rig.weights), shift=np.asarray(scan.frame.translation, dtype=np.float64),
+                   uvs=scan.uvs, texture=texture, vertex_colors=scan.vertex_colors, animate=animate)
+
+
+def _animations(parts: AvatarParts, joints):
+    """The walk cycle retargeted to these joints, when the exporter for it is available."""
+    if not parts.animate:
+        return None
+    try:
+        from .animation import walk_cycle
+    except ImportError:
+        return None
+    return [walk_cycle(rest_frames=parts.bone_rotations, joints=joints, parents=parts.parents,
+                       bone_names=list(parts.bone_names))]
+
+
+def write_avatar(path, parts: AvatarParts, vertices, joints, *, name="scapekit avatar"):
+    """Write one avatar GLB: the scan's topology, UVs and texture at ``vertices``, its skeleton
+    at ``joints`` (model frame, metres), skinned with the rig's weights, walking."""
+    from ._gltf import write_glb
+
+    vertices = np.asarray(vertices, dtype=np.float64) - parts.shift
+    joints = np.asarray(joints, dtype=np.float64) - parts.shift
+    return write_glb(path, vertices, parts.faces, bone_names=list(parts.bone_names), parents=parts.parents,
+                     joint_positions=joints, bone_rotations=parts.bone_rotations, weights=parts.weights,
+                     uvs=parts.uvs, texture=parts.texture, vertex_colors=parts.vertex_colors,
+                     animations=_animations(parts, joints), name=name)
