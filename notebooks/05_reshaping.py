@@ -1,0 +1,280 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.7
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 05 — Reshaping the scan itself
+#
+# Notebooks 02–04 fitted the morphable model to a scan and carried its rig onto the scan.
+# This lab follows §5.1 of Feng, Casas & Shapiro: change a person's *height, weight, chest,
+# hip, leg length or arm length* by a number of centimetres, and see the change on **their
+# own scan** — its vertices, triangles, UVs and texture kept — not on the model's mesh
+# (Fig. 5 and 7). By the end you should be able to say:
+#
+# - **Attributes are measured, in centimetres, on landmarks.** Each attribute is a distance
+#   between landmark points defined once on the template (top of the head, navel, nipples,
+#   hips, shoulder, joints) and carried to the scan through the fit.
+# - **Regression: f(γ) = β.** Over the database, a linear map from the six attributes γ to
+#   the shape coefficients β (Allen et al. 2003); a change Δγ becomes β* = β' + A Δγ.
+# - **Deformation transfer** (Sumner & Popović 2004). M' = M(θ', β') and M* = M(θ', β*)
+#   differ by a deformation Q per triangle; each scan triangle takes the Q of its closest
+#   compatible triangle of M', and the scan's vertices are the Poisson (least-squares)
+#   solution that best matches those deformed triangles. Its matrix — the scan's cotangent
+#   Laplacian — is factorised once per scan.
+# - **Why the sliders are exact and fast.** With θ' fixed, M* is affine in β, and the
+#   transfer is linear in M*: the reshaped scan is an affine function of the six sliders,
+#   so a slider move is a sum of six precomputed scan-sized arrays, not a new solve.
+
+# %%
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import ipywidgets as widgets
+import matplotlib.pyplot as plt
+import numpy as np
+from IPython.display import display
+
+from scapekit.fit import FitOptions, fit_scan
+from scapekit.model import load_or_build_model
+from scapekit.reshape import ATTRIBUTES, Reshaper, load_or_build_regression, measure
+from scapekit.rig import rig_scan
+from scapekit.scan import load_scan
+from scapekit.synthetic import make_synthetic_scan
+from scapekit.viz import MeshViewer
+from scapekit.viz._render import render_views
+
+# %% [markdown]
+# ## Parameters
+#
+# As in notebooks 02–03: a smaller model, scan and fit on a CI run.
+
+# %%
+N_BODIES = int(os.environ.get("SCAPEKIT_BODIES", "1000"))  # CI sets 60
+SMALL = N_BODIES < 200
+SCAN_VERTS = int(os.environ.get("SCAPEKIT_SCAN_VERTS", "20000" if SMALL else "100000"))
+MAX_ROUNDS = int(os.environ.get("SCAPEKIT_MAX_ROUNDS", "6" if SMALL else "24"))
+SCAN_SEED = 1005
+FORCE = SMALL  # a CI-sized fit may fail its quality check; reshape it anyway there
+
+# %% [markdown]
+# ## 1. A scan, its fit and its rig
+#
+# The recipe of notebooks 02 and 03, in three calls.
+
+# %%
+tic = time.perf_counter()
+syn = make_synthetic_scan(SCAN_SEED, pose="rest", target_verts=SCAN_VERTS, noise_mm=0.5)
+path = syn.write(Path(tempfile.mkdtemp(prefix="scapekit-05-")) / "scan.ply")
+scan = load_scan(path)
+model = load_or_build_model(N_BODIES, progress=print)
+fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
+rig = rig_scan(scan, fit, model, force=FORCE)
+print(f"{scan.n_scan_verts:,} scan vertices; fit {fit.stats['mean_mm']:.2f} mm mean "
+      f"({'passed' if fit.passed else 'FAILED'}); rigged; {time.perf_counter() - tic:.1f} s")
+
+# %% [markdown]
+# ## 2. Measuring a body
+#
+# `scapekit.reshape.measure` takes any body in the template's topology. The six attributes
+# of the paper are distances between landmarks: "weight" is the belly-button-to-back depth
+# and "chest" the back-to-nipple depth, as the paper defines them; leg and arm length run
+# along the limb through the knee / elbow so a mild bend does not shorten them. The tape-measure
+# girths and the volume are extras (they are not smooth functions of the vertices, so they
+# are reported, not regressed).
+
+# %%
+body = model.body(fit.betas)  # V'(β'), the fitted shape in the rest pose
+for name, value in measure(body, faces=model.faces).items():
+    print(f"  {name:20s} {value:7.1f} {'L' if name == 'volume' else 'cm'}")
+
+# %% [markdown]
+# ## 3. The regression f(γ) = β
+#
+# Over the database (the bodies the model was built from), each body's β and its measured
+# γ give the least-squares map A. R² says how much of each attribute's spread across the
+# database a linear function of β explains (cross-validated). With the full 1000-body model
+# every R² is above 0.99; a CI run's 60-body model has nearly as many components as bodies,
+# so its cross-validated R² is low — that is the honest number, not a bug.
+
+# %%
+regression = load_or_build_regression(model, progress=print)
+print(regression.summary())
+
+fig, ax = plt.subplots(figsize=(4.5, 3.5))
+g = regression.attributes
+ax.scatter(g[:, 0], g[:, 4], s=4)
+ax.set(xlabel="height (cm)", ylabel="leg length (cm)", title="the database: attributes co-vary")
+plt.show()
+
+# %% [markdown]
+# ## 4. Setting up the reshaper
+#
+# `Reshaper` does the per-scan work once: the triangle correspondence (closest compatible
+# triangle of M' for each scan triangle), the factorisation of the scan's Laplacian, the
+# landmarks carried onto the scan, and the six attribute directions. It then *calibrates*
+# them: a regression step of one centimetre changes the scan's own measurement by J (close
+# to, not exactly, the identity — the scan is posed and is not M'), so it uses B = A J⁻¹.
+
+# %%
+tic = time.perf_counter()
+reshaper = Reshaper(scan, fit, model, regression, rig, force=FORCE)
+print(f"set up in {time.perf_counter() - tic:.2f} s: correspondence "
+      f"{reshaper.transfer.report['correspondence_s']:.2f} s, factorisation "
+      f"{reshaper.transfer.report['factor_s']:.2f} s ({reshaper.transfer.report['factorization']}), "
+      f"{100 * reshaper.transfer.report['matched_faces']:.1f}% of scan triangles matched")
+print("the scan measures:", {k: round(v, 1) for k, v in zip(ATTRIBUTES, reshaper.before)})
+print("calibration J (scan cm per regression cm), diagonal:", np.round(np.diag(reshaper.calibration), 3))
+
+# %% [markdown]
+# **Check the claim of linearity.** The zero change gives the scan back, and the fast path
+# (`preview`) equals the full solve of the same β.
+
+# %%
+zero = reshaper.reshape({})
+print(f"zero change: max vertex move {1e3 * np.abs(zero.vertices - scan.vertices).max():.2e} mm")
+d = np.array([4.0, 1.0, 0.0, 1.0, 2.0, -1.0])
+fast, _ = reshaper.preview(d)
+full = reshaper.transfer.apply(reshaper.body(fit.betas + reshaper.directions @ d)[0])
+print(f"preview vs full solve: max {1e3 * np.abs(fast - full).max():.2e} mm")
+
+# %% [markdown]
+# ## 5. Sliders
+#
+# Six sliders, one per attribute, in centimetres of change. Each move calls
+# `reshaper.preview` (vertices and skeleton) and `reshaper.measure` (the readout), and
+# replaces the viewer's position buffers — nothing is rebuilt.
+
+# %%
+viewer = MeshViewer(scan.vertices, scan.faces, joints=rig.joints, parents=rig.parents, width=420, height=520)
+sliders = {a: widgets.FloatSlider(value=0.0, min=-8.0, max=8.0, step=0.5, description=a,
+                                  continuous_update=True) for a in ATTRIBUTES}
+readout = widgets.HTML()
+timing = widgets.Label()
+
+
+def show(_=None):
+    tic = time.perf_counter()
+    delta = np.array([sliders[a].value for a in ATTRIBUTES])
+    vertices, joints = reshaper.preview(delta)
+    got = reshaper.measure(vertices)
+    compute_ms = 1e3 * (time.perf_counter() - tic)
+    viewer.update(vertices=vertices, joints=joints)
+    rows = "".join(f"<tr><td>{a}</td><td>{reshaper.before[i]:.1f}</td><td><b>{got[a]:.1f}</b></td></tr>"
+                   for i, a in enumerate(ATTRIBUTES))
+    readout.value = f"<table class='scapekit-readout'><tr><th></th><th>before</th><th>now (cm)</th></tr>{rows}</table>"
+    timing.value = f"computed in {compute_ms:.1f} ms"
+
+
+for s in sliders.values():
+    s.observe(show, names="value")
+show()
+display(widgets.HBox([viewer.widget, widgets.VBox([*sliders.values(), readout, timing])]))
+
+# %% [markdown]
+# How long does one slider step take, away from the browser? (Issue target: 16 ms on a
+# 100K-vertex scan.)
+
+# %%
+rng = np.random.default_rng(0)
+times = []
+for _ in range(30):
+    tic = time.perf_counter()
+    v, j = reshaper.preview(rng.uniform(-5, 5, len(ATTRIBUTES)))
+    reshaper.measure(v)
+    times.append(1e3 * (time.perf_counter() - tic))
+print(f"{scan.n_scan_verts:,} vertices: median {np.median(times):.1f} ms per update")
+
+# %% [markdown]
+# ## 6. Exact changes and targets
+#
+# `reshape` is the exact path: it starts from B Δγ and re-measures the *full* solve until the
+# scan measures what was asked (typically one or two iterations). Attributes not named are
+# held; `correlated=True` lets them follow the database instead ("taller" then also means
+# longer legs).
+
+# %%
+def table(result):
+    for a in ATTRIBUTES:
+        print(f"  {a:11s} {result.before[a]:7.1f} → asked {result.requested[a]:7.1f}, got {result.achieved[a]:7.1f}")
+
+
+taller = reshaper.reshape({"height": 8.0})
+print(f"height +8 cm, others held ({taller.report['iterations']} iterations, {taller.report['seconds']:.2f} s):")
+table(taller)
+free = reshaper.reshape({"height": 8.0}, correlated=True)
+print("height +8 cm, the others following the database:")
+table(free)
+target = reshaper.reshape(targets={"height": reshaper.before[0] + 5, "hip": reshaper.before[3] + 2})
+print("targets: height = before + 5, hip = before + 2:")
+table(target)
+
+# %% [markdown]
+# A request the database does not span is refused, not extrapolated into a body nobody has:
+
+# %%
+try:
+    reshaper.reshape({"weight": -30})
+except Exception as exc:
+    print(type(exc).__name__, "—", exc)
+
+# %% [markdown]
+# ## 7. Fig. 5 / 7: the same person, reshaped
+#
+# Front and side views of the scan (centre) and of variants, drawn at one scale by the
+# offline renderer `scapekit stimuli` uses for its PNGs.
+
+# %%
+variants = [("height −8", {"height": -8.0}), ("original", {}), ("height +8", {"height": 8.0}),
+            ("weight +3", {"weight": 3.0}), ("legs +6", {"leg_length": 6.0})]
+upright = fit.rotation  # undo the scan's yaw for the pictures
+fig, axes = plt.subplots(1, len(variants), figsize=(3.0 * len(variants), 4.2))
+for ax, (label, change) in zip(axes, variants):
+    v = reshaper.reshape(change).vertices
+    c = v.mean(axis=0)
+    img = render_views((v - c) @ upright + c, scan.faces, height=360, extent=2.1,
+                       floor=float(scan.vertices[:, 1].min()))
+    ax.imshow(img)
+    ax.set(title=label)
+    ax.axis("off")
+plt.show()
+
+# %% [markdown]
+# ## 8. What was kept
+#
+# The reshaped scan has the same vertices (count and order), the same triangles and so the
+# same UVs; only positions moved. The skeleton was re-placed by the eq. 6 coordinates of
+# notebook 03 and the skin weights are unchanged, so the avatar still animates (notebook 06).
+
+# %%
+print(f"vertices {taller.vertices.shape} (scan {scan.vertices.shape}); faces untouched: "
+      f"{reshaper.scan.faces is scan.faces}")
+moved = 1e3 * np.linalg.norm(taller.vertices - scan.vertices, axis=1)
+print(f"height +8: vertices moved {moved.min():.1f}–{moved.max():.1f} mm; soles "
+      f"{moved[reshaper.transfer.soles].mean():.2f} mm (the feet stay on the floor)")
+head = list(rig.bone_names).index("head")
+print(f"head joint: {rig.joints[head, 1]:.3f} m → {taller.joints[head, 1]:.3f} m")
+
+# %% [markdown]
+# ## Exercise
+#
+# 1. **Held vs correlated.** Make a "taller" variant both ways and render them. Which looks
+#    more like a real taller person? Look at `regression.conditional_change({"height": 8})`.
+# 2. **The normal term.** `scapekit.reshape.transfer` keeps each triangle's normal direction
+#    unchanged (Q = J + n nᵀ) to stay linear. Scale M' by 1.2 along one axis and compare
+#    `DeformationTransfer.apply` with the scan scaled the same way: how large is the error,
+#    and where?
+# 3. **Batches.** On the command line, `scapekit stimuli SCAN --grid height=-8:8:4
+#    --grid weight=-4:4:4 -o stimuli` writes every variant as GLB + PNG with a manifest.
+#    Kill it half-way (Ctrl-C) and run it again: what is redone?
