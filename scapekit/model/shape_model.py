@@ -10,7 +10,7 @@ import numpy as np
 
 from .._io import load_npz, save_npz
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 __all__ = ["ShapeModel"]
 
@@ -51,6 +51,9 @@ class ShapeModel:
         The same for bone tails (bone directions for export).
     weights : (n_verts, n_joints) float array
         Skin weights of the template rig, rows summing to one.
+    training_betas : (n_bodies, n_components) float32 array
+        β of each database body (its PCA coefficients), for the attribute regression of §5.1
+        (:func:`scapekit.reshape.build_regression`).
     rest_frames : (n_joints, 3, 3) float array
         Template bone frames (columns: local X, Y along the bone, Z); pose rotations are
         expressed in them.
@@ -78,6 +81,7 @@ class ShapeModel:
     weights: np.ndarray = field(repr=False)
     rest_frames: np.ndarray = field(repr=False)
     parents: np.ndarray = field(repr=False)
+    training_betas: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0), np.float32))
     bone_names: tuple[str, ...] = ()
     skeleton: str = "game_engine"
     info: dict = field(default_factory=dict)
@@ -151,7 +155,7 @@ class ShapeModel:
     _ARRAYS = ("faces", "template_vertices", "mean_vertices", "basis", "gradient_mean",
                "gradient_components", "scales", "variances", "joint_regressor",
                "tail_regressor", "joint_offset", "joint_correction", "tail_offset",
-               "tail_correction", "weights", "rest_frames", "parents")
+               "tail_correction", "weights", "rest_frames", "parents", "training_betas")
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the model to one ``.npz`` (atomic)."""

@@ -151,30 +151,37 @@ def _cv_r2_at(betas, attributes, folds, ridge, seed):
     return 1.0 - ((attributes - pred) ** 2).sum(axis=0) / ss
 
 
-def build_regression(model, bodies, *, landmarks=None) -> AttributeRegression:
+def build_regression(model, bodies=None, *, landmarks=None) -> AttributeRegression:
     """Fit f(γ) = β over database bodies.
 
     Parameters
     ----------
     model : scapekit.model.ShapeModel
-    bodies : (n_bodies, n_verts, 3) float array or BodyDatabase
-        Rest-pose bodies in the template topology (metres). Their β is their projection on
-        the model; their attributes are measured on the model's reconstruction V'(β) of them,
-        the bodies a reshape actually produces.
+    bodies : (n_bodies, n_verts, 3) float array or BodyDatabase, optional
+        Rest-pose bodies in the template topology (metres); their β is their projection on
+        the model. Default: the model's own database (``model.training_betas``). Either way
+        the attributes are measured on the model's reconstruction V'(β), the bodies a
+        reshape actually produces.
     landmarks : scapekit.reshape.Landmarks, optional
         Default: the template's.
     """
     from .measure import measure_attributes, template_landmarks
 
-    vertices = np.asarray(getattr(bodies, "vertices", bodies), dtype=np.float64)
-    if vertices.ndim != 3 or vertices.shape[1:] != model.template_vertices.shape:
-        raise BadInputError(f"bodies should be (n_bodies, {len(model.template_vertices)}, 3), "
-                            f"got {vertices.shape}")
-    if len(vertices) < len(ATTRIBUTES) + 2:
-        raise BadInputError(f"a regression over {len(vertices)} bodies is underdetermined; "
+    if bodies is None:
+        betas = np.asarray(model.training_betas, dtype=np.float64)
+        if betas.shape[1:] != (model.n_components,) or not len(betas):
+            raise BadInputError("this model carries no database coefficients (built by an older "
+                                "scapekit); pass the database bodies, or rebuild the model")
+    else:
+        vertices = np.asarray(getattr(bodies, "vertices", bodies), dtype=np.float64)
+        if vertices.ndim != 3 or vertices.shape[1:] != model.template_vertices.shape:
+            raise BadInputError(f"bodies should be (n_bodies, {len(model.template_vertices)}, 3), "
+                                f"got {vertices.shape}")
+        betas = np.concatenate([model.project(vertices[i:i + 100]) for i in range(0, len(vertices), 100)])
+    if len(betas) < len(ATTRIBUTES) + 2:
+        raise BadInputError(f"a regression over {len(betas)} bodies is underdetermined; "
                             f"give at least {len(ATTRIBUTES) + 2}")
     landmarks = landmarks or template_landmarks()
-    betas = np.concatenate([model.project(vertices[i:i + 100]) for i in range(0, len(vertices), 100)])
     attributes = np.concatenate([measure_attributes(model.body(betas[i:i + 100]), landmarks)
                                  for i in range(0, len(betas), 100)])
     g_mean, b_mean = attributes.mean(axis=0), betas.mean(axis=0)
@@ -185,27 +192,23 @@ def build_regression(model, bodies, *, landmarks=None) -> AttributeRegression:
     return AttributeRegression(
         names=tuple(ATTRIBUTES), coef=coef, mean_attributes=g_mean, mean_betas=b_mean,
         attributes=attributes, r2=_cv_r2(betas, attributes), r2_betas=r2_betas,
-        info={"n_bodies": len(vertices), "n_components": int(model.n_components)})
+        info={"n_bodies": len(betas), "n_components": int(model.n_components)})
 
 
 def load_or_build_regression(model, *, cache: bool = True, progress=None) -> AttributeRegression:
-    """The regression over the database the model was built from, cached beside the model.
-
-    The database is re-synthesized from the seed and size in ``model.info``
-    (:func:`scapekit.database.synthesize_bodies` is deterministic).
-    """
-    from ..database import synthesize_bodies
+    """The regression over the database the model was built from, cached beside the model."""
     from ..model.build import cache_dir
 
     n, seed = int(model.info.get("n_bodies", 1000)), int(model.info.get("database_seed", 0) or 0)
-    key = json.dumps({"n": n, "seed": seed, "model": hashlib.sha256(np.ascontiguousarray(model.mean_vertices).tobytes()).hexdigest(),
+    model_id = hashlib.sha256(np.ascontiguousarray(model.mean_vertices).tobytes()).hexdigest()
+    key = json.dumps({"n": n, "seed": seed, "model": model_id,
                       "k": int(model.n_components), "schema": SCHEMA_VERSION}, sort_keys=True)
     path = cache_dir() / f"regression-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npz"
     if cache and path.is_file():
         return AttributeRegression.load(path)
     if progress:
         progress(f"regressing attributes on β over {n} database bodies (once; cached)")
-    regression = build_regression(model, synthesize_bodies(n, seed, skeleton=model.skeleton))
+    regression = build_regression(model)
     if cache:
         path.parent.mkdir(parents=True, exist_ok=True)
         regression.save(path)
