@@ -10,6 +10,34 @@ same z_b). The other scan vertices get the harmonic interpolation of those value
 with L the cotangent Laplace–Beltrami operator of the scan. One sparse Cholesky factorisation
 serves every bone: the bones are the columns of one right-hand side.
 
+Which scan vertices are paired (``pairing``)
+--------------------------------------------
+``pairing="model"`` is eq. 7 as printed: only the ~13K scan vertices some model vertex picks
+are fixed, and the ~90K others of a 100K-vertex scan are interpolated. Measured on the rig
+benchmark (``bench/bench_rig.py``, 13 synthetic scans with true weights), that loses to the
+barycentric baseline (mean ½·L1 0.054 vs 0.053): harmonic interpolation between sparse
+paired vertices is not the model's piecewise-linear weights, and it is worst exactly in the
+transition bands where the weights change.
+
+``pairing="scan"`` (what :func:`scapekit.rig.rig_scan` uses) pairs from the scan side, with
+the same compatibility test: every scan vertex z_i is projected onto its closest point of M'
+whose triangle normal is within ``max_angle`` of z_i's normal, closer than ``max_distance``
+(:func:`compatible_projection`), and takes the model's weights interpolated there. Those are
+the Dirichlet values of eq. 7; the Laplace solve fills the vertices with no compatible point
+(surfaces M' does not explain: props, hair, a badly fitted hand). Where the closest point of
+M' is compatible this is the barycentric weight, exact wherever the fit is; where it is not
+(the inside of a thigh whose closest model point lies on the other thigh, under the chin, an
+armpit, a foot posed into the floor) the compatible point on the right body part is taken
+instead of the wrong one. Measured on the benchmark: ½·L1 0.0524 vs 0.0529 for barycentric
+(it wins or ties on every case, most on mild-3 0.0456 vs 0.0488 and mild-4 0.0743 vs
+0.0766). Things tried that did not help and were left out: freeing vertices far from M'
+(> 8–30 mm) or near projection jumps (scan edges whose projections stretch > 3×), a
+mutual-closest-point test, and heat-flow smoothing of the barycentric weights — each
+changed the mean by < 0.0003, or made the noisy scans worse. What remains is the fit's own
+misregistration (on the T-pose scan the fitted model's vertices sit a median 11 mm from
+their true places, sliding the knee and elbow transitions along the limb), which no weight
+transfer from M' can undo.
+
 Real scans are not clean manifolds: loose islands (a plinth, floating noise), duplicated
 vertices (unwelded seams), non-manifold edges and zero-area triangles, the inputs on which
 Blender's automatic weights fail with "bone heat weighting failed". Here
@@ -36,9 +64,13 @@ from scipy.spatial import cKDTree
 
 from ..errors import BadInputError
 from ..geometry import cotangent_laplacian, vertex_areas, vertex_normals
-from .transfer import _faces, _points, _weights, barycentric_weights, normalize_rows
+from .transfer import (_faces, _points, _weights, barycentric_weights, closest_triangle_barycentrics,
+                       normalize_rows)
 
-__all__ = ["HarmonicSolver", "HarmonicWeights", "harmonic_weights", "compatible_boundary"]
+__all__ = ["HarmonicSolver", "HarmonicWeights", "harmonic_weights", "compatible_boundary",
+           "compatible_projection"]
+
+_PAIRINGS = ("model", "scan")
 
 #: a triangle counts as degenerate when 2·area / (longest edge)² is below this (its smallest
 #: angle is then below ~1e-10 rad, where cotangents stop meaning anything).
@@ -259,8 +291,122 @@ def compatible_boundary(scan_vertices, scan_normals, model_vertices, model_norma
     return model_index, safe[model_index, first[model_index]]
 
 
+def _closest_points_on_triangles(points, a, b, c):
+    """Barycentrics of the closest point of triangles (a, b, c) to points, and the distance.
+
+    All arrays broadcast together, (..., 3). Ericson, *Real-Time Collision Detection*, §5.1.5:
+    the Voronoi region of each corner and edge, else the face; degenerate triangles end on a
+    corner or an edge.
+    """
+    dot = lambda x, y: np.einsum("...i,...i->...", x, y)  # noqa: E731
+    ab, ac = b - a, c - a
+    ap, bp, cp = points - a, points - b, points - c
+    d1, d2, d3, d4, d5, d6 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = va + vb + vc
+        bary = np.stack([va / denom, vb / denom, vc / denom], axis=-1)
+        t_ab, t_ac = d1 / (d1 - d3), d2 / (d2 - d6)
+        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+    zero = np.zeros_like(d1)
+    # later regions win: face, then edges, then corners (Ericson's order, reversed)
+    regions = [
+        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), (zero, 1 - t_bc, t_bc)),
+        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), (1 - t_ac, zero, t_ac)),
+        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), (1 - t_ab, t_ab, zero)),
+        ((d6 >= 0) & (d5 <= d6), (zero, zero, zero + 1)),
+        ((d3 >= 0) & (d4 <= d3), (zero, zero + 1, zero)),
+        ((d1 <= 0) & (d2 <= 0), (zero + 1, zero, zero)),
+    ]
+    for mask, coords in regions:
+        bary = np.where(mask[..., None], np.stack(coords, axis=-1), bary)
+    bary = np.clip(np.nan_to_num(bary), 0.0, 1.0)
+    total = bary.sum(axis=-1, keepdims=True)
+    bary = np.where(total > 0, bary / np.where(total > 0, total, 1.0), [1.0, 0.0, 0.0])
+    closest = bary[..., 0:1] * a + bary[..., 1:2] * b + bary[..., 2:3] * c
+    return bary, np.linalg.norm(points - closest, axis=-1)
+
+
+def compatible_projection(points, normals, vertices, faces, *, max_angle=60.0, max_distance=0.05,
+                          n_candidates=64):
+    """Each point's closest point on the triangles of a mesh whose normal is compatible with its own.
+
+    The scan-side pairing of ``harmonic_weights(..., pairing="scan")``: the closest point of M'
+    when its triangle faces the same way as the scan vertex (within ``max_angle``), else the
+    closest point among the ``n_candidates`` nearest triangles (by centroid) that do.
+
+    Parameters
+    ----------
+    points, normals : (n, 3) float arrays
+        Unit normals; a zero normal is compatible with nothing.
+    vertices : (n_verts, 3) float array
+    faces : (n_faces, 3) int array
+    max_angle : float
+        Degrees.
+    max_distance : float
+        Metres; a farther compatible point is no pair.
+    n_candidates : int
+        Nearest triangles examined when the closest one is incompatible.
+
+    Returns
+    -------
+    face_index : (n,) int array
+        -1 where no compatible triangle lies within ``max_distance`` among the candidates.
+    bary : (n, 3) float array
+        Barycentrics of the compatible point (rows sum to one; zeros where unpaired).
+    distance : (n,) float array
+        Metres; inf where unpaired.
+
+    Examples
+    --------
+    Two parallel sheets facing each other: a point just above the lower one, facing up, takes
+    the lower sheet, even where the upper one is nearer.
+
+    >>> import numpy as np
+    >>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 0.05], [0, 1, 0.05], [1, 0, 0.05]])
+    >>> F = np.array([[0, 1, 2], [3, 4, 5]])  # lower sheet faces +z, upper faces -z
+    >>> f, b, d = compatible_projection(np.array([[0.2, 0.2, 0.03]]), np.array([[0., 0, 1]]), V, F)
+    >>> bool(f[0] == 0 and np.isclose(d[0], 0.03) and np.allclose(b @ V[F[0]], [[0.2, 0.2, 0]]))
+    True
+    """
+    from ..geometry import triangle_normals
+
+    points = _points(points, "points", "n")
+    normals = _points(normals, "normals", "n")
+    vertices = _points(vertices, "vertices", "n_verts")
+    faces = _faces(faces, len(vertices))
+    n = len(points)
+    min_cos = np.cos(np.radians(max_angle)) - 1e-12
+    face_normals = triangle_normals(vertices, faces)
+    face_index, bary, distance = closest_triangle_barycentrics(points, vertices, faces)
+    unit = np.linalg.norm(normals, axis=1) > 0
+    cos = np.einsum("ij,ij->i", normals, face_normals[face_index])
+    retry = np.flatnonzero(unit & (cos < min_cos) & (distance <= max_distance))
+    face_index, distance = face_index.copy(), distance.copy()
+    distance[~(unit & (cos >= min_cos))] = np.inf
+    if len(retry):
+        k = int(min(n_candidates, len(faces)))
+        tree = cKDTree(vertices[faces].mean(axis=1))
+        for start in range(0, len(retry), 8192):  # bounded memory: 8192 × k triangles at a time
+            rows = retry[start:start + 8192]
+            _, cand = tree.query(points[rows], k=k)
+            cand = cand.reshape(len(rows), k)
+            corners = vertices[faces[cand]]  # (m, k, 3 corners, 3)
+            b, d = _closest_points_on_triangles(points[rows, None, :], corners[:, :, 0], corners[:, :, 1],
+                                                corners[:, :, 2])
+            ok = np.einsum("mkd,md->mk", face_normals[cand], normals[rows]) >= min_cos
+            d = np.where(ok, d, np.inf)
+            best = np.argmin(d, axis=1)
+            r = np.arange(len(rows))
+            face_index[rows], bary[rows], distance[rows] = cand[r, best], b[r, best], d[r, best]
+    unpaired = ~(distance <= max_distance)
+    face_index[unpaired], bary[unpaired], distance[unpaired] = -1, 0.0, np.inf
+    return face_index, bary, distance
+
+
 def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, model_weights, *,
-                     max_angle=60.0, max_distance=0.05, n_candidates=16, factorization="auto"):
+                     pairing="model", max_angle=60.0, max_distance=0.05, n_candidates=None,
+                     factorization="auto"):
     """Smooth skin weights on the scan by harmonic interpolation (eq. 7, Fig. 6 right).
 
     Parameters
@@ -275,6 +421,11 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
     model_faces : (n_faces, 3) int array
     model_weights : (n_verts, n_joints) float array or sparse matrix
         Skin weights of M', rows summing to one.
+    pairing : {"model", "scan"}
+        Which scan vertices are fixed (see the module docstring). ``"model"``: eq. 7 as
+        printed, each model vertex's closest compatible scan vertex takes its weights.
+        ``"scan"``: each scan vertex with a compatible point on M' (:func:`compatible_projection`)
+        takes the weights interpolated there; measured closer to the true weights.
     max_angle : float
         Largest angle between the normals of a model vertex and its scan vertex, degrees
         (60, as the fit's correspondences): the front of one limb never takes the weights of
@@ -282,8 +433,10 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
     max_distance : float
         Largest model–scan distance of a pair, metres. 5 cm: well beyond the residual of a
         converged fit, short of a neighbouring limb.
-    n_candidates : int
-        Nearest scan vertices examined for each model vertex.
+    n_candidates : int, optional
+        ``"model"``: nearest scan vertices examined for each model vertex (default 16);
+        ``"scan"``: nearest model triangles examined when a scan vertex's closest one is
+        incompatible (default 64).
     factorization : {"auto", "cholespy", "splu"}
         See :class:`HarmonicSolver`.
 
@@ -291,7 +444,8 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
     -------
     HarmonicWeights
         ``.weights`` (n_scan_verts, n_joints), in [0, 1], rows summing to one on every
-        vertex; ``.report`` with counts and timings.
+        vertex; ``.report`` with counts and timings (``n_pairs``: model vertices paired, or
+        for ``"scan"`` scan vertices paired; ``pairing``).
 
     Notes
     -----
@@ -307,15 +461,28 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
     model_faces = _faces(model_faces, len(model_vertices), "model_faces")
     weights_in = _weights(model_weights, len(model_vertices))
     n_scan, n_joints = len(scan_vertices), weights_in.shape[1]
+    if pairing not in _PAIRINGS:
+        raise BadInputError(f"pairing should be one of {_PAIRINGS}, got {pairing!r}")
 
-    model_index, scan_index = compatible_boundary(
-        scan_vertices, vertex_normals(scan_vertices, scan_faces),
-        model_vertices, vertex_normals(model_vertices, model_faces),
-        max_angle=max_angle, max_distance=max_distance, n_candidates=n_candidates)
-    boundary, inverse, counts = np.unique(scan_index, return_inverse=True, return_counts=True)
-    values = np.zeros((len(boundary), n_joints))
-    np.add.at(values, inverse, weights_in[model_index])
-    values /= counts[:, None]
+    scan_normals = vertex_normals(scan_vertices, scan_faces)
+    if pairing == "model":
+        model_index, scan_index = compatible_boundary(
+            scan_vertices, scan_normals, model_vertices, vertex_normals(model_vertices, model_faces),
+            max_angle=max_angle, max_distance=max_distance,
+            n_candidates=16 if n_candidates is None else n_candidates)
+        boundary, inverse, counts = np.unique(scan_index, return_inverse=True, return_counts=True)
+        values = np.zeros((len(boundary), n_joints))
+        np.add.at(values, inverse, weights_in[model_index])
+        values /= counts[:, None]
+        n_pairs = len(model_index)
+    else:
+        face_index, bary, _ = compatible_projection(
+            scan_vertices, scan_normals, model_vertices, model_faces, max_angle=max_angle,
+            max_distance=max_distance, n_candidates=64 if n_candidates is None else n_candidates)
+        boundary = np.flatnonzero(face_index >= 0)
+        corners = model_faces[face_index[boundary]]
+        values = normalize_rows(np.einsum("bk,bkj->bj", bary[boundary], weights_in[corners]))
+        n_pairs = len(boundary)
 
     solver = HarmonicSolver(scan_vertices, scan_faces, boundary, factorization=factorization)
     t0 = time.perf_counter()
@@ -335,7 +502,8 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
         source[fallback] = SOURCE_BARYCENTRIC
     report = {
         "n_boundary": int(len(boundary)),
-        "n_pairs": int(len(model_index)),
+        "n_pairs": int(n_pairs),
+        "pairing": pairing,
         "n_islands": int(solver.n_islands),
         "n_islands_without_boundary": int(solver.n_islands_without_boundary),
         "n_barycentric": int(fallback.sum()),

@@ -73,7 +73,8 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
     """Carry the fitted model's skeleton and weights onto the scan.
 
     Joints by eq. 6 (mean-value coordinates of M' interpolated on the scan); weights by eq. 7
-    (harmonic interpolation on the scan) or one of the baselines: ``method="barycentric"``
+    (harmonic interpolation on the scan, every scan vertex with a compatible point on M' paired:
+    ``harmonic_weights(..., pairing="scan")``) or one of the baselines: ``method="barycentric"``
     (closest triangle of M') or ``"boneheat"`` (Baran & Popović 2007, from the scan and its
     bones alone; :func:`scapekit.rig.bone_heat_weights`).
     A fit that failed its quality check is refused unless ``force``.
@@ -107,7 +108,7 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
 
     tic = time.perf_counter()
     if method == "harmonic" and faces is not None:
-        result = harmonic_weights(V, F, fit.vertices, model.faces, model.weights)
+        result = harmonic_weights(V, F, fit.vertices, model.faces, model.weights, pairing="scan")
         weights, report = result.weights, dict(result.report)
     elif method == "boneheat" and faces is not None:
         # bone vectors of M' (posed model tails minus heads) carried onto the scan's joints
