@@ -49,43 +49,35 @@ MAX_DISTANCE = 0.05
 #: compatible.
 MAX_ANGLE = 60.0
 #: candidates tried (nearest model triangle centroids) when the closest one is not compatible.
-CANDIDATES = 16
+CANDIDATES = 8
 MASS_REGULARIZATION = 1e-8
 
 
 def triangle_correspondence(scan_vertices, scan_faces, model_vertices, model_faces, *,
                             max_distance=MAX_DISTANCE, max_angle=MAX_ANGLE):
-    """The model triangle matched to each scan triangle: closest compatible, or -1.
+    """The model triangle matched to each scan triangle: nearest compatible centroid, or -1.
 
-    The closest triangle of M' to each scan triangle's centroid (libigl's exact AABB query);
-    where its normal disagrees with the scan triangle's by more than ``max_angle`` (an arm
-    touching the torso, the inside of a thigh), the nearest model triangle (by centroid,
-    among ``CANDIDATES``) whose normal agrees is taken instead.
+    Sumner & Popović's correspondence: among the ``CANDIDATES`` model triangles whose
+    centroids are nearest the scan triangle's centroid (a k-d tree), the nearest whose normal
+    is within ``max_angle`` of the scan triangle's (so an arm touching the torso, or the
+    inside of a thigh, takes its own side's deformation); if none is, the nearest one.
 
     Returns
     -------
     match : (n_scan_faces,) int array
-        Index into ``model_faces``, or -1 for a triangle that matches nothing compatible
-        within ``max_distance``.
+        Index into ``model_faces``, or -1 for a scan triangle farther than ``max_distance``
+        from every model centroid (a plinth, dust): it is then moved rigidly.
     """
-    import igl
-
     centroids = scan_vertices[scan_faces].mean(axis=1)
     scan_n = triangle_normals(scan_vertices, scan_faces)
     model_n = triangle_normals(model_vertices, model_faces)
-    sq, match, _ = igl.point_mesh_squared_distance(centroids, model_vertices, model_faces.astype(np.int64))
-    match = np.asarray(match, dtype=np.int64)
-    cos_max = np.cos(np.radians(max_angle))
-    bad = np.einsum("ij,ij->i", scan_n, model_n[match]) < cos_max
-    if bad.any():
-        model_c = model_vertices[model_faces].mean(axis=1)
-        dist, cand = cKDTree(model_c).query(centroids[bad], k=CANDIDATES)
-        ok = np.einsum("ikj,ij->ik", model_n[cand], scan_n[bad]) >= cos_max
-        ok &= dist <= max_distance
-        first = np.argmax(ok, axis=1)
-        found = ok[np.arange(len(first)), first]
-        match[np.flatnonzero(bad)] = np.where(found, cand[np.arange(len(first)), first], -1)
-    match[np.sqrt(np.maximum(sq, 0)) > max_distance] = -1
+    model_c = model_vertices[model_faces].mean(axis=1)
+    dist, cand = cKDTree(model_c).query(centroids, k=CANDIDATES)
+    ok = np.einsum("ikj,ij->ik", model_n[cand], scan_n) >= np.cos(np.radians(max_angle))
+    first = np.where(ok.any(axis=1), np.argmax(ok, axis=1), 0)
+    rows = np.arange(len(first))
+    match = cand[rows, first].astype(np.int64)
+    match[dist[rows, first] > max_distance] = -1
     return match
 
 
