@@ -58,7 +58,6 @@ def cmd_model(args) -> int:
 def _check_output_file(path: Path, suffix: str) -> Path:
     """Fail before any work if the output cannot be written."""
     import os
-    import tempfile
 
     if path.suffix.lower() != suffix:
         raise ScapekitError(f"{path}: the output must be a {suffix} file")
@@ -69,13 +68,21 @@ def _check_output_file(path: Path, suffix: str) -> Path:
         raise ScapekitError(f"cannot write {path}: no write permission in {folder}")
     if path.is_dir():
         raise ScapekitError(f"{path} is a folder; give a file name")
-    try:  # permission bits do not bind root, and some folders refuse files anyway: try one
+    _check_writable(folder, path)
+    return path
+
+
+def _check_writable(folder: Path, path: Path) -> None:
+    """Try a file in ``folder``: permission bits do not bind root, and some folders refuse
+    files anyway (read-only mounts, /proc)."""
+    import tempfile
+
+    try:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".scapekit-probe-"):
             pass
     except OSError as exc:
         raise ScapekitError(f"cannot write {path}: {exc.strerror or exc} in {folder}; "
                             "choose another -o") from None
-    return path
 
 
 def _load_scan(args):
@@ -158,16 +165,11 @@ def cmd_fit(args) -> int:
 
 
 def rig_to_glb(scan, rig, path):
-    """Write the rigged scan as a GLB: its own vertices, faces, UVs, texture and colours."""
-    import numpy as np
+    """Write the rigged scan as a GLB: its own vertices, faces, UVs, texture and colours, and
+    the CC0 walk cycle retargeted to its skeleton."""
+    from .export._avatar import AvatarParts, write_avatar
 
-    from .export import write_glb
-
-    shift = np.asarray(scan.frame.translation)  # metres, Y up, the scan's own placement
-    return write_glb(path, scan.vertices - shift, scan.faces, bone_names=list(rig.bone_names),
-                     parents=rig.parents, joint_positions=rig.joints - shift,
-                     bone_rotations=rig.bone_rotations, weights=rig.weights, uvs=scan.uvs,
-                     texture=scan.texture, vertex_colors=scan.vertex_colors, name="scapekit avatar")
+    return write_avatar(path, AvatarParts.from_rig(scan, rig), scan.vertices, rig.joints)
 
 
 def cmd_rig(args) -> int:
@@ -222,7 +224,6 @@ def cmd_reshape(args) -> int:
     """Reshape the scan itself by attribute changes or targets (cm) and write an animated GLB."""
     from .export._avatar import AvatarParts, write_avatar
     from .reshape.stimuli import parse_change
-    from .scan import load_scan
 
     out = _check_output_file(Path(args.output), ".glb")
     save = _check_output_file(Path(args.save_reshape), ".npz") if args.save_reshape else None
@@ -231,28 +232,29 @@ def cmd_reshape(args) -> int:
     if not deltas and not targets:
         raise ScapekitError("nothing to change: give --set NAME=CM (a change) or --target NAME=CM")
     tic = time.perf_counter()
-    scan = load_scan(args.scan, units=args.units, up=args.up)
+    scan = _load_scan(args)
     reshaper, rig = _rigged_reshaper(args, scan)
     result = reshaper.reshape(deltas, targets, correlated=args.correlated)
     print(_attribute_table(result), flush=True)
     if "warning" in result.report:
         _progress("warning: " + result.report["warning"])
-    write_avatar(out, AvatarParts.from_rig(scan, rig), result.vertices, result.joints)
-    _progress(f"wrote {out} in {time.perf_counter() - tic:.1f} s")
-    return _save_stage(result, save)
+    parts = AvatarParts.from_rig(scan, rig)
+    _progress(f"reshaped in {time.perf_counter() - tic:.1f} s")
+    return _write_outputs((out, lambda path: write_avatar(path, parts, result.vertices, result.joints)),
+                          (save, result.save))
 
 
 def cmd_stimuli(args) -> int:
     """Write a grid of reshaped variants (GLB + front/side PNG each) and a manifest CSV."""
     from .export._avatar import AvatarParts
     from .reshape.stimuli import make_stimuli, parse_grid
-    from .scan import load_scan
 
     out = Path(args.output)
     if not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise ScapekitError(f"cannot write into {out}: folder {out.parent} does not exist; create it first")
     if out.exists() and not out.is_dir():
         raise ScapekitError(f"{out} is a file; give a folder for the stimuli")
+    _check_writable(out if out.is_dir() else (out.parent if str(out.parent) else Path(".")), out)
     grids = [parse_grid(g) for g in args.grid or []]
     if not grids:
         raise ScapekitError("no variants: give at least one --grid NAME=START:STOP:STEP")
@@ -262,7 +264,7 @@ def cmd_stimuli(args) -> int:
     if n > MAX_VARIANTS and not args.yes:
         raise ScapekitError(f"the grid makes {n} variants (more than {MAX_VARIANTS}); pass --yes to write them all")
     tic = time.perf_counter()
-    scan = load_scan(args.scan, units=args.units, up=args.up)
+    scan = _load_scan(args)
     reshaper, rig = _rigged_reshaper(args, scan)
     rows = make_stimuli(reshaper, AvatarParts.from_rig(scan, rig), grids, out, correlated=args.correlated,
                         scheduler=args.scheduler, workers=args.workers, allow_many=args.yes, seed=args.seed,

@@ -196,7 +196,7 @@ def test_units_override_wins(body, tmp_path):
 
 def test_no_human_height_asks_for_units(body, tmp_path):
     vertices, faces = body[:2]
-    file = write_ply(tmp_path / "body.ply", vertices * 0.001, faces)  # kilometres
+    file = write_ply(tmp_path / "body.ply", vertices * 1e-5, faces)  # 17 µm: human in no unit
     with pytest.raises(BadInputError, match=r"body\.ply.*units=") as info:
         load_scan(file)
     assert "\n" not in str(info.value)
@@ -323,7 +323,7 @@ def test_too_many_faces_says_how_many_and_what_to_do(body, tmp_path):
         load_scan(file, max_faces=1000)
 
 
-@pytest.mark.parametrize("kwargs", [{"units": "km"}, {"up": "w"}, {"max_faces": 0}])
+@pytest.mark.parametrize("kwargs", [{"units": "furlong"}, {"up": "w"}, {"max_faces": 0}])
 def test_bad_options_are_refused(body, tmp_path, kwargs):
     file = write_ply(tmp_path / "body.ply", *body[:2])
     with pytest.raises(BadInputError) as info:

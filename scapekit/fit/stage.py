@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from .._io import load_npz, save_npz
+from ..errors import BadInputError
 
 SCHEMA_VERSION = 1
 
@@ -78,6 +79,14 @@ class Fit:
     @property
     def passed(self) -> bool:
         return bool(self.quality.get("passed", False))
+
+    def raise_if_failed(self) -> "Fit":
+        """This fit if it passed its quality check, else a one-line :class:`BadInputError` that
+        gives the reasons: ``fit_scan(scan, model).raise_if_failed()`` for a fit that must be good."""
+        if not self.passed:
+            raise BadInputError("the fit failed its quality check ("
+                                + "; ".join(self.quality.get("reasons", [])) + ")")
+        return self
 
     def to_scan(self, points):
         """Model-frame points in the scan file's own coordinates."""

@@ -32,13 +32,17 @@ How the up axis is found
 How the unit is found
 ---------------------
 The body's extent along the up axis must be a human height, 1.0–2.3 m (a cropped or kneeling
-scan can be 1.0 m). The first of m, cm, mm, dm and in (inches) that makes it one is taken;
+scan can be 1.0 m). The first of m, cm, mm, dm, in (inches) and km (a warning: an exporter's
+scale gone wrong) that makes it one is taken;
 the ranges do not overlap, so at most one fits. Children under 1.0 m need ``units=``.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import re
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -52,7 +56,7 @@ __all__ = ["Scan", "ScanFrame", "load_scan", "SUPPORTED_SUFFIXES", "UNIT_SCALES"
 SUPPORTED_SUFFIXES = {".obj": "obj", ".ply": "ply", ".stl": "stl", ".off": "off",
                       ".glb": "glb", ".gltf": "gltf"}
 # Metres per unit, in the order the detector tries them.
-UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "dm": 0.1, "in": 0.0254}
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "dm": 0.1, "in": 0.0254, "km": 1000.0}
 HUMAN_HEIGHT_M = (1.0, 2.3)
 MIN_FACES = 100  # below this a mesh cannot be a body scan (the template has 26,756)
 MIN_POINTS = 100
@@ -60,6 +64,9 @@ MIN_POINTS = 100
 _END_SLAB = 0.10  # fraction of the long axis in each end slab of the head/feet cue
 _TIE = 1.10  # spread ratios closer to 1 than this are refused as a guess
 _X_DOMINANCE = 1.3  # X is the long axis only when this much longer than Y and Z
+_DUST_SHARE = 0.01  # a loose piece with less than this share of the surface is scanner dust
+_FIGURE_SHARE = 0.2  # pieces with more than this share, apart and as long as the scan, are figures
+_FLIPPED = -0.2  # normalised outwardness below this: the mesh is wound inside out
 
 # Rotations taking each file axis onto the model's +Y (proper rotations, exact entries):
 # about X for ±Y and ±Z (so Z up, front -Y, as in Blender, lands facing +Z), about Z for ±X.
@@ -130,12 +137,14 @@ class Scan:
         cloud.
     normals : (n_scan_verts, 3) float array
         Unit vertex normals in the model frame, area-weighted from the faces; vertices at
-        identical positions (UV seams, STL's one-vertex-per-corner) share one normal. Zero
+        identical positions (UV seams, STL's one-vertex-per-corner) share one normal. A
+        triangle repeated (in either winding) counts once, zero-area triangles not at all,
+        and a mesh wound inside out gets its normals turned outward (see ``warnings``). Zero
         where no face touches a vertex, so all zero for a point cloud.
     frame : ScanFrame
         The one transform from the file's frame into the model frame.
     units : str
-        The file's unit: ``"m"``, ``"cm"``, ``"mm"``, ``"dm"`` or ``"in"``.
+        The file's unit: ``"m"``, ``"cm"``, ``"mm"``, ``"dm"``, ``"in"`` or ``"km"``.
     up : str
         The file's axis that points up: ``"y"``, ``"-y"``, ``"z"``, ``"-z"``, ``"x"``, ``"-x"``.
     detected : dict
@@ -154,6 +163,12 @@ class Scan:
         The base-colour texture image of a textured scan.
     is_point_cloud : bool
         True when the file holds points and no faces.
+    warnings : tuple of str
+        One line per defect the loader found and worked around (the command line prints
+        them): scanner dust (loose pieces), duplicate vertices or triangles, zero-area
+        triangles, non-manifold edges, inside-out winding, a unit as unusual as kilometres,
+        a texture or material file the OBJ names but that is missing, a skeleton already in
+        the file (ignored). Empty for a clean scan.
     """
 
     path: Path
@@ -169,6 +184,7 @@ class Scan:
     vertex_colors: np.ndarray | None = field(repr=False, default=None)
     texture: Any = field(repr=False, default=None)
     is_point_cloud: bool = False
+    warnings: tuple[str, ...] = ()
 
     @property
     def n_scan_verts(self) -> int:
@@ -197,17 +213,26 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     packs their textures into one atlas, keeping UVs and texture. Point clouds beside meshes
     in one scene are left out.
 
+    What can be worked around is, and said in ``Scan.warnings``: loose specks around the
+    body (scanner dust; the fit's robust pairing down-weights them), duplicate vertices and
+    triangles, zero-area triangles, non-manifold edges, a mesh wound inside out (its normals
+    are turned outward; the file's faces are not touched), a scan in kilometres, an OBJ
+    whose material or texture file is missing (loaded untextured), a skeleton already in a
+    glTF (ignored: scapekit rigs the mesh anew).
+
     Parameters
     ----------
     path : str or path-like
         The scan file. Names with spaces or non-ASCII characters are fine.
-    units : {"m", "cm", "mm", "dm", "in"}, optional
+    units : {"m", "cm", "mm", "dm", "in", "km"}, optional
         The file's unit. Detected from the body's height (1.0–2.3 m) when omitted.
     up : {"y", "-y", "z", "-z", "x", "-x"}, optional
         The file axis pointing from the feet to the head. Detected when omitted: the longer
         of Y and Z, its sign from which end is compact (the head); see the module docstring.
     max_faces : int
-        Refuse meshes with more triangles than this (decimate them first).
+        Refuse meshes with more triangles than this (decimate them first). A PLY, OFF or
+        binary STL header, or an OBJ's face lines, that declare more are refused before the
+        file is parsed.
 
     Returns
     -------
@@ -218,10 +243,12 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     Raises
     ------
     BadInputError
-        One line naming the file: missing or empty file, unsupported type, unreadable or
-        truncated data, NaN / infinite coordinates, faces past the vertex array, fewer than
-        100 faces (or points), more than ``max_faces`` faces, or a height that is human in
-        none of the units (pass ``units=``), or no clear head end (pass ``up=``).
+        One line naming the file: missing or empty file, unsupported type, content of
+        another format than the name says (rename it), unreadable or truncated data, NaN /
+        infinite coordinates, faces past the vertex array, fewer than 100 faces (or points),
+        more than ``max_faces`` faces, several body-sized pieces side by side (two people),
+        a height that is human in none of the units (pass ``units=``), or no clear head end
+        (pass ``up=``).
 
     Examples
     --------
@@ -244,6 +271,7 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
         raise BadInputError(f"max_faces must be a positive whole number, got {max_faces!r}")
 
     file_type = _check_file(path)
+    _check_declared_faces(path, file_type, max_faces)
     mesh = _read(path, file_type)
     is_point_cloud = not hasattr(mesh, "faces")
     points = np.asarray(mesh.vertices, dtype=np.float64)
@@ -251,8 +279,12 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
              else np.array(mesh.faces, dtype=np.int64).reshape(-1, 3))  # a copy: mesh stays as read
     _check_geometry(path, points, faces, is_point_cloud, max_faces)
 
-    cross = _face_cross(points, faces)
-    weights = _vertex_areas(points, faces, cross)
+    uvs, colors, texture = _visual_arrays(mesh, len(points))
+    welded = _weld(points)
+    # STL has one vertex per corner, a textured mesh one per UV at seams: duplicates by design
+    surface, cross, warnings = _surface(path, points, faces, welded,
+                                        warn_duplicates=file_type != "stl" and uvs is None)
+    weights = _vertex_areas(points, surface, cross)
     extents = np.ptp(points, axis=0)
     detected: dict[str, Any] = {
         "units": "given" if units else "detected",
@@ -265,6 +297,9 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     axis = "xyz".index(up[-1])
     if units is None:
         units = _detect_units(path, float(extents[axis]), up)
+        if units == "km":
+            warnings.append(f"{path}: the scan is in kilometres ({extents[axis]:.4g} km tall), an "
+                            "unusual unit; scaled to metres (pass units= if that is wrong)")
 
     scale, rotation = UNIT_SCALES[units], _UP_ROTATIONS[up]
     rotated = scale * (points @ rotation.T)
@@ -274,15 +309,27 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     vertices = rotated + translation
     # a proper rotation and a positive scale turn file-frame face normals into model-frame ones
     normals = (np.zeros_like(vertices) if is_point_cloud
-               else _shared_normals(points, faces, cross @ rotation.T))
+               else _shared_normals(welded, surface, cross @ rotation.T))
+    if _outwardness(points, surface, cross, weights) < _FLIPPED:
+        normals = -normals
+        warnings.append(f"{path}: the triangles are wound inside out (normals point into the body); "
+                        "their normals were turned outward for fitting (the file is unchanged)")
 
-    uvs, colors, texture = _visual_arrays(mesh, len(points))
+    if file_type == "obj":
+        missing = _missing_obj_files(path)
+        if missing:
+            texture = None  # trimesh stands in a placeholder image
+            warnings.extend(f"{path}: {what} is missing; the scan is loaded without its texture"
+                            for what in missing)
+    elif file_type in ("glb", "gltf"):
+        warnings.extend(_gltf_skins(path))
     for array in (vertices, faces, normals, frame.rotation, frame.translation, uvs, colors):
         if array is not None:
             array.setflags(write=False)
     return Scan(path=path, vertices=vertices, faces=faces, normals=normals, frame=frame,
                 units=units, up=up, detected=detected, mesh=mesh, uvs=uvs,
-                vertex_colors=colors, texture=texture, is_point_cloud=is_point_cloud)
+                vertex_colors=colors, texture=texture, is_point_cloud=is_point_cloud,
+                warnings=tuple(warnings))
 
 
 def _check_choice(value, choices, name):
@@ -301,15 +348,95 @@ def _check_file(path: Path) -> str:
     if not path.is_file():
         raise BadInputError(f"{path}: is not a file; pass the scan file itself")
     suffix = path.suffix.lower()
+    content = _sniff(path)
     if suffix not in SUPPORTED_SUFFIXES:
         kind = f"'{path.suffix}'" if path.suffix else "no extension"
+        hint = (f"; its content looks like {_KIND[content]}: rename it to {path.stem}.{content}"
+                if content else "")
         raise BadInputError(
             f"{path}: unsupported file type ({kind}); scapekit reads scans as "
-            f"{', '.join(SUPPORTED_SUFFIXES)}"
+            f"{', '.join(SUPPORTED_SUFFIXES)}{hint}"
         )
     if path.stat().st_size == 0:
         raise BadInputError(f"{path}: file is empty (0 bytes); export the scan again")
-    return SUPPORTED_SUFFIXES[suffix]
+    file_type = SUPPORTED_SUFFIXES[suffix]
+    if content and content != file_type:
+        raise BadInputError(
+            f"{path}: the content is {_KIND[content]}, not {_KIND[file_type]} as the name says; "
+            f"rename it to {path.stem}.{content}"
+        )
+    return file_type
+
+
+_KIND = {"obj": "OBJ", "ply": "PLY", "stl": "STL", "off": "OFF", "glb": "GLB", "gltf": "glTF"}
+_OBJ_KEYWORDS = (b"v ", b"vt ", b"vn ", b"f ", b"o ", b"g ", b"s ", b"mtllib ", b"usemtl ")
+
+
+def _sniff(path: Path) -> str | None:
+    """The format the file's first bytes clearly name, or None when they name none."""
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as handle:
+            head = handle.read(4096)
+    except OSError:
+        return None
+    if head.startswith(b"glTF"):
+        return "glb"
+    if re.match(rb"ply\r?\n", head):
+        return "ply"
+    if len(head) >= 84 and size == 84 + 50 * struct.unpack("<I", head[80:84])[0]:
+        return "stl"  # binary STL (its 80-byte header may itself begin with "solid")
+    if re.match(rb"\s*solid\b", head):
+        return "stl"
+    if re.match(rb"\s*[A-Z]*OFF\s", head):  # OFF, COFF, NOFF ...
+        return "off"
+    text = head.lstrip()
+    if text.startswith(b"{") and (b'"asset"' in head or b'"accessors"' in head):
+        return "gltf"
+    for line in text.splitlines():
+        line = line.strip()
+        if line and not line.startswith(b"#"):
+            return "obj" if line.startswith(_OBJ_KEYWORDS) else None
+    return None
+
+
+def _check_declared_faces(path: Path, file_type: str, max_faces: int) -> None:
+    """Refuse, before parsing, a file whose header (or OBJ face lines) says it is too big."""
+    declared = None
+    try:
+        with open(path, "rb") as handle:
+            if file_type == "ply":
+                head = handle.read(1 << 16)
+                end = head.find(b"end_header")
+                match = re.search(rb"^element\s+face\s+(\d+)", head[: max(end, 0)], re.M)
+                declared = int(match.group(1)) if match else None
+            elif file_type == "off":
+                words = [w for line in handle.read(1 << 16).splitlines()
+                         for w in line.split(b"#")[0].split()]
+                if words and words[0].endswith(b"OFF"):
+                    words = words[1:]
+                declared = int(words[1]) if len(words) > 1 else None
+            elif file_type == "stl":
+                head = handle.read(84)
+                n = struct.unpack("<I", head[80:84])[0] if len(head) == 84 else -1
+                declared = n if path.stat().st_size == 84 + 50 * n else None
+            elif file_type == "obj":
+                declared, tail = 0, b"\n"
+                while chunk := handle.read(1 << 24):
+                    declared += (tail + chunk).count(b"\nf ")
+                    tail = chunk[-2:]
+    except (OSError, ValueError, struct.error):
+        return  # the parser will say what is wrong
+    if declared is not None and declared > max_faces:
+        raise _too_many_faces(path, declared, max_faces)
+
+
+def _too_many_faces(path, n_faces, max_faces):
+    return BadInputError(
+        f"{path}: {n_faces:,} triangles is more than max_faces={max_faces:,}; decimate the "
+        "scan (e.g. Blender's Decimate modifier or MeshLab's quadric edge collapse) or raise "
+        "max_faces (--max-faces on the command line)"
+    )
 
 
 def _read(path: Path, file_type: str):
@@ -394,11 +521,7 @@ def _check_geometry(path, points, faces, is_point_cloud, max_faces):
             f"(at least {MIN_FACES}); check that this is the right file"
         )
     if len(faces) > max_faces:
-        raise BadInputError(
-            f"{path}: {len(faces):,} triangles is more than max_faces={max_faces:,}; decimate the "
-            "scan (e.g. Blender's Decimate modifier or MeshLab's quadric edge collapse) or raise "
-            "max_faces (--max-faces on the command line)"
-        )
+        raise _too_many_faces(path, len(faces), max_faces)
     if not np.ptp(points, axis=0).any():
         raise BadInputError(f"{path}: all {len(points)} vertices are at one point; not a body scan")
 
@@ -463,22 +586,174 @@ def _detect_units(path, height, up):
     )
 
 
-def _shared_normals(points, faces, cross):
-    """Unit area-weighted vertex normals, summed over vertices at bit-identical positions.
-
-    ``cross`` holds each face's edge cross product (twice its area along its normal), so
-    summing it weights faces by area.
-    """
+def _weld(points):
+    """``(inverse, n_unique)``: each vertex's index among the bit-identical positions."""
     bits = np.ascontiguousarray(points, dtype=np.float64).view(np.uint64).reshape(-1, 3)
     key = _mix(_mix(_mix(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2])
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
     if not np.array_equal(points[first[inverse]], points):  # a hash collision: exact path
         _, first, inverse = np.unique(points, axis=0, return_index=True, return_inverse=True)
-    corner = inverse.ravel()[faces.ravel()]
-    summed = np.stack([np.bincount(corner, weights=np.repeat(cross[:, k], 3), minlength=len(first))
-                       for k in range(3)], axis=1)[inverse.ravel()]
+    return inverse.ravel(), len(first)
+
+
+def _shared_normals(welded, faces, cross):
+    """Unit area-weighted vertex normals, summed over vertices at bit-identical positions.
+
+    ``welded`` is :func:`_weld`'s; ``cross`` holds each face's edge cross product (twice its
+    area along its normal), so summing it weights faces by area.
+    """
+    inverse, n_unique = welded
+    corner = inverse[faces.ravel()]
+    summed = np.stack([np.bincount(corner, weights=np.repeat(cross[:, k], 3), minlength=n_unique)
+                       for k in range(3)], axis=1)[inverse]
     length = np.linalg.norm(summed, axis=1, keepdims=True)
     return np.divide(summed, length, out=np.zeros_like(summed), where=length > 0)
+
+
+def _surface(path, points, faces, welded, warn_duplicates):
+    """``(faces, cross, warnings)``: the triangles that make the surface, their edge cross
+    products (:func:`_face_cross`), and one warning per defect worked around.
+
+    Zero-area triangles and repeats (the same three welded corners, in either winding) are
+    left out of the returned faces (which normals and area weights use); duplicate
+    vertices, non-manifold edges and loose specks are reported. Several body-sized pieces
+    side by side (two people) are refused: no fit of one body can explain them.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    warnings = []
+    inverse, n_unique = welded
+    if warn_duplicates and n_unique < len(points):
+        warnings.append(f"{path}: {len(points) - n_unique:,} vertices repeat others at the same "
+                        "position (an unwelded mesh); each such set shares one normal")
+    if not len(faces):
+        return faces, np.zeros((0, 3)), warnings
+    corners = inverse[faces]
+    cross = _face_cross(points, faces)
+    longest = np.max([np.einsum("ij,ij->i", d, d) for d in  # squared edge lengths
+                      (points[faces[:, k]] - points[faces[:, k - 1]] for k in range(3))], axis=0)
+    # 2·area / longest² below 1e-10 (as the rig's harmonic weights judge it): no area
+    flat = np.linalg.norm(cross, axis=1) <= 1e-10 * longest
+    flat |= (corners[:, 0] == corners[:, 1]) | (corners[:, 1] == corners[:, 2]) | (corners[:, 2] == corners[:, 0])
+    if flat.any():
+        warnings.append(f"{path}: {int(flat.sum()):,} triangles have zero area (a repeated corner or "
+                        "three points in a line); they are ignored")
+    good = np.flatnonzero(~flat)
+    sorted_corners = np.sort(corners[good], axis=1)
+    bits = sorted_corners.astype(np.uint64)
+    _, first, again = np.unique(_mix(_mix(_mix(bits[:, 0]) ^ bits[:, 1]) ^ bits[:, 2]),
+                                return_index=True, return_inverse=True)
+    if not np.array_equal(sorted_corners[first[again.ravel()]], sorted_corners):  # a collision
+        _, first = np.unique(sorted_corners, axis=0, return_index=True)
+    keep = good[np.sort(first)]
+    if len(keep) < len(good):
+        warnings.append(f"{path}: {len(good) - len(keep):,} duplicate triangles (the same three "
+                        "corners, in either winding); each is counted once")
+    tri = corners[keep]
+    pairs = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+    _, uses = np.unique(pairs[:, 0] * n_unique + pairs[:, 1], return_counts=True)
+    if (uses > 2).any():
+        warnings.append(f"{path}: {int((uses > 2).sum()):,} edges are shared by more than two "
+                        "triangles (non-manifold); fitting and rigging cope with them")
+
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n_unique, n_unique))
+    _, labels = connected_components(graph, directed=False)
+    area = np.linalg.norm(cross[keep], axis=1)
+    piece = labels[tri[:, 0]]
+    share = np.bincount(piece, weights=area, minlength=labels.max() + 1) / max(area.sum(), 1e-300)
+    pieces = np.unique(piece)
+    specks = pieces[share[pieces] < _DUST_SHARE]
+    if len(specks) and len(specks) < len(pieces):
+        warnings.append(f"{path}: {len(specks):,} loose pieces apart from the body "
+                        f"({100 * share[specks].sum():.2g}% of the surface): scanner dust? The fit "
+                        "down-weights them; they stay in the mesh")
+    _check_figures(path, points, faces[keep], piece, pieces[share[pieces] > _FIGURE_SHARE])
+    return faces[keep], cross[keep], warnings
+
+
+def _check_figures(path, points, faces, piece, big):
+    """Refuse two or more pieces that are each as long as the whole scan and stand apart.
+
+    Apart: their surface centroids are more than 0.3 of the scan's length from each other
+    (two people side by side), which clothing layered on a body, or a scan made of a front
+    and a back shell, is not; the halves of a body cut in two by a hole are each shorter.
+    """
+    if len(big) < 2:
+        return
+    whole = np.ptp(points[faces.ravel()], axis=0).max()
+    centres = []
+    for label in big:
+        corners = points[faces[piece == label].ravel()]
+        if np.ptp(corners, axis=0).max() >= 0.7 * whole:
+            centres.append(corners.mean(axis=0))
+    if len(centres) < 2:
+        return
+    centres = np.asarray(centres)
+    gaps = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    np.fill_diagonal(gaps, np.inf)
+    apart = int(np.count_nonzero(gaps.min(axis=1) > 0.3 * whole))
+    if apart >= 2:
+        raise BadInputError(
+            f"{path}: holds {apart} separate pieces side by side, each as long as the whole "
+            "scan (two people, or a person beside a big object?); crop the scan to one person"
+        )
+
+
+def _outwardness(points, faces, cross, weights):
+    """How much the face normals point away from the surface's centre: +1 a sphere wound
+    outward, -1 inside out (area-weighted cosine of normal and centre-to-face direction)."""
+    if not len(faces):
+        return 1.0
+    away = (points[faces[:, 0]] + points[faces[:, 1]] + points[faces[:, 2]]) / 3.0
+    away -= weights @ points / weights.sum()
+    scale = np.sum(np.linalg.norm(cross, axis=1) * np.linalg.norm(away, axis=1))
+    return float(np.einsum("ij,ij->", cross, away) / scale) if scale > 0 else 1.0
+
+
+def _missing_obj_files(path):
+    """Material libraries an OBJ names, and textures (``map_Kd``) they name, that are not there."""
+    missing = []
+    try:
+        libraries = re.findall(rb"^[ \t]*mtllib[ \t]+(.+?)[ \t]*\r?$", path.read_bytes(), re.M)
+    except OSError:
+        return missing
+    for raw in libraries:
+        name = raw.decode("utf-8", "replace")
+        library = path.parent / name
+        if not library.is_file():
+            missing.append(f"material file '{name}' (its mtllib)")
+            continue
+        try:
+            lines = library.read_text(encoding="utf-8", errors="replace").splitlines()
+        except OSError:
+            continue
+        for line in lines:
+            words = line.split()
+            if len(words) > 1 and words[0] == "map_Kd" and not (library.parent / words[-1]).is_file():
+                missing.append(f"texture '{words[-1]}' (map_Kd in {library.name})")
+    return missing
+
+
+def _gltf_skins(path):
+    """A warning when a glTF already holds a skeleton (skins), which scapekit ignores."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(20)
+            if head[:4] == b"glTF":
+                if head[16:20] != b"JSON":
+                    return []
+                document = json.loads(handle.read(struct.unpack("<I", head[12:16])[0]))
+            else:
+                document = json.loads(head + handle.read())
+    except (OSError, ValueError, struct.error):
+        return []
+    skins = document.get("skins") or [] if isinstance(document, dict) else []
+    if not skins:
+        return []
+    joints = max(len(skin.get("joints", [])) for skin in skins)
+    return [f"{path}: the file already has a skeleton ({len(skins)} skin, {joints} joints); it is "
+            "ignored: the mesh is fitted and rigged anew"]
 
 
 def _mix(z):
