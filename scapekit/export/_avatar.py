@@ -43,15 +43,16 @@ class AvatarParts:
 
 
 def _animations(parts: AvatarParts, joints):
-    """The walk cycle retargeted to these joints, when the exporter for it is available."""
+    """The CC0 walk cycle retargeted to these joints (model frame): stride follows leg length."""
+    from types import SimpleNamespace
+
+    from .animation import walk_cycle_for_rig
+
     if not parts.animate:
         return None
-    try:
-        from .animation import walk_cycle
-    except ImportError:
-        return None
-    return [walk_cycle(rest_frames=parts.bone_rotations, joints=joints, parents=parts.parents,
-                       bone_names=list(parts.bone_names))]
+    rig = SimpleNamespace(bone_names=parts.bone_names, joints=joints, bone_rotations=parts.bone_rotations,
+                          parents=parts.parents)
+    return [walk_cycle_for_rig(rig, shift=parts.shift)]
 
 
 def write_avatar(path, parts: AvatarParts, vertices, joints, *, name="scapekit avatar"):
@@ -59,9 +60,10 @@ def write_avatar(path, parts: AvatarParts, vertices, joints, *, name="scapekit a
     at ``joints`` (model frame, metres), skinned with the rig's weights, walking."""
     from ._gltf import write_glb
 
+    animations = _animations(parts, np.asarray(joints, dtype=np.float64))
     vertices = np.asarray(vertices, dtype=np.float64) - parts.shift
     joints = np.asarray(joints, dtype=np.float64) - parts.shift
     return write_glb(path, vertices, parts.faces, bone_names=list(parts.bone_names), parents=parts.parents,
                      joint_positions=joints, bone_rotations=parts.bone_rotations, weights=parts.weights,
                      uvs=parts.uvs, texture=parts.texture, vertex_colors=parts.vertex_colors,
-                     animations=_animations(parts, joints), name=name)
+                     animations=animations, name=name)
