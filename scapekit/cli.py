@@ -274,9 +274,17 @@ def cmd_stimuli(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """The main job on the bundled data. Today: the model stage (fitting, rigging and
-    reshaping join it as they land)."""
-    return cmd_model(args)
+    """The whole pipeline on the bundled scan: fit, rig, three reshaped variants, a web page."""
+    from .demo import run_demo
+
+    if args.bodies < 2:
+        raise ScapekitError(f"--bodies must be at least 2, got {args.bodies}")
+    out = _output_folder(Path(args.output))
+    files = run_demo(out, n_bodies=args.bodies, progress=_progress)
+    _progress(f"wrote {len(files)} files into {out}/:")
+    for f in files:
+        print(f"  {f}", flush=True)
+    return 0
 
 
 def _scan_options(p, force_help):

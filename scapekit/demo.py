@@ -1,0 +1,120 @@
+"""``scapekit demo``: the whole pipeline on the bundled scan, into one folder.
+
+The bundled scan is made, deterministically, from the CC0 MakeHuman assets: a body held out of
+the model's database (seed 1001), re-meshed to a scanner-like 60K-vertex topology with noise,
+and coloured per vertex like a clothed person (so the exports show that colours survive).
+Then: the model (built once and cached), the fit, the rig (eq. 6 joints, eq. 7 weights), three
+reshaped variants, and a self-contained HTML page with all four avatars walking.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["bundled_scan", "run_demo", "VARIANTS"]
+
+#: the demo's reshaped variants: file stem, caption, changes (cm), correlated.
+VARIANTS = (
+    ("avatar-taller", "taller: height +8 cm (limbs follow the database)", {"height": 8.0}, True),
+    ("avatar-heavier", "heavier: belly depth ('weight') +4 cm", {"weight": 4.0}, False),
+    ("avatar-long-legs", "longer legs: leg length +6 cm", {"leg_length": 6.0}, False),
+)
+
+SCAN_SEED = 1001
+
+
+def _clothing_colours(vertices: np.ndarray) -> np.ndarray:
+    """RGBA per vertex: shoes, trousers, shirt and skin, by height and distance from the axis."""
+    y = vertices[:, 1] - vertices[:, 1].min()
+    h = y.max()
+    r = np.abs(vertices[:, 0] - np.median(vertices[:, 0]))
+    skin = np.array([224, 182, 152])
+    colours = np.tile(skin, (len(vertices), 1))
+    colours[y < 0.48 * h] = [52, 72, 112]                      # trousers
+    colours[y < 0.045 * h] = [40, 36, 34]                      # shoes
+    shirt = (y >= 0.48 * h) & (y < 0.82 * h) & (r < 0.2)       # torso, not the arms
+    colours[shirt] = [168, 48, 44]
+    return np.hstack([colours, np.full((len(vertices), 1), 255)]).astype(np.uint8)
+
+
+def bundled_scan(path: Path, *, target_verts: int = 60_000) -> Path:
+    """Write the demo scan (coloured binary PLY) to ``path``; deterministic bytes."""
+    import trimesh
+
+    from ._io import atomic_write_bytes
+    from .synthetic import make_synthetic_scan
+
+    syn = make_synthetic_scan(SCAN_SEED, pose="rest", target_verts=target_verts, noise_mm=0.5, yaw=0.35)
+    mesh = trimesh.Trimesh(syn.vertices, syn.faces, vertex_colors=_clothing_colours(syn.vertices), process=False)
+    return atomic_write_bytes(path, mesh.export(file_type="ply"))
+
+
+def run_demo(out: Path, *, n_bodies: int = 1000, progress=print) -> list[Path]:
+    """Run the pipeline into ``out`` (which must exist); returns the files written."""
+    from .export import AvatarParts, write_avatar
+    from .fit import fit_scan
+    from .model import load_or_build_model
+    from .reshape import ATTRIBUTES, Reshaper, load_or_build_regression
+    from .rig import rig_scan
+    from .scan import load_scan
+
+    start = time.perf_counter()
+
+    def step(message):
+        progress(f"[{time.perf_counter() - start:5.1f} s] {message}")
+
+    written = []
+    model = load_or_build_model(n_bodies, progress=step)
+    step(f"model: {model.n_components} shape components, {model.n_joints} bones")
+    scan_path = bundled_scan(out / "scan.ply")
+    written.append(scan_path)
+    scan = load_scan(scan_path)
+    step(f"bundled scan {scan_path.name}: {scan.n_scan_verts:,} vertices, coloured")
+
+    fit = fit_scan(scan, model)
+    step(f"fitted: {fit.summary()}")
+    written.append(Path(fit.save(out / "fit.npz")))
+    from .cli import fit_to_glb
+
+    written.append(Path(fit_to_glb(fit, model, out / "fit.glb")))
+    rig = rig_scan(scan, fit, model)
+    step(f"rigged: eq. 6 joints, {rig.method} weights")
+    parts = AvatarParts.from_rig(scan, rig)
+    written.append(Path(write_avatar(out / "avatar.glb", parts, scan.vertices, rig.joints)))
+
+    reshaper = Reshaper(scan, fit, model, load_or_build_regression(model, progress=step), rig)
+    step(f"reshaper set up in {reshaper.report['setup_s']:.1f} s")
+    rows, avatars = [], [("the scan, rigged", out / "avatar.glb", reshaper.measure(scan.vertices))]
+    for stem, caption, change, correlated in VARIANTS:
+        result = reshaper.reshape(change, correlated=correlated)
+        path = Path(write_avatar(out / f"{stem}.glb", parts, result.vertices, result.joints))
+        written.append(path)
+        avatars.append((caption, path, result.achieved))
+        step(f"{stem}: " + ", ".join(f"{k} {result.before[k]:.1f}→{result.achieved[k]:.1f}"
+                                     for k in change))
+        for a in ATTRIBUTES:
+            rows.append({"avatar": stem, "attribute": a, "before_cm": f"{result.before[a]:.2f}",
+                         "requested_cm": f"{result.requested[a]:.2f}", "achieved_cm": f"{result.achieved[a]:.2f}"})
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    from ._io import atomic_write_bytes
+
+    written.append(atomic_write_bytes(out / "measurements.csv", buffer.getvalue().encode()))
+    try:
+        from .export import write_player_html
+    except ImportError:
+        write_player_html = None
+    if write_player_html is not None:
+        captions = [f"{label}<br>" + ", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in m.items())
+                    for label, _, m in avatars]
+        written.append(Path(write_player_html(out / "index.html", [(label, p) for label, p, _ in avatars],
+                                              captions=captions)))
+    step("done")
+    return written
