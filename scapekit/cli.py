@@ -81,8 +81,8 @@ def _check_writable(folder: Path, path: Path) -> None:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".scapekit-probe-"):
             pass
     except OSError as exc:
-        raise ScapekitError(f"cannot write {path}: {exc.strerror or exc} in {folder}; "
-                            "choose another -o") from None
+        raise ScapekitError(f"cannot write {path}: {folder} takes no new files "
+                            f"({exc.strerror or exc}); choose another -o") from None
 
 
 def _load_scan(args):

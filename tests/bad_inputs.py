@@ -425,6 +425,7 @@ CASES: list[Case] = [
                                    .export(file_type="stl")), "refused", "too small"),
     Case("5 million triangles", lambda folder, b: big_ply(folder / "huge.ply"), "refused", "max_faces"),
     Case("no faces: rig a point cloud", _point_cloud, "refused", "point cloud", command="rig"),
+    Case("no faces: fit a point cloud", _point_cloud, "handled", "no faces", fits=True),
     # --- not one standing person ----------------------------------------------------------
     Case("torso only", _body_ply(transform=_torso), "refused", "head end"),
     Case("torso only, units and up given", _body_ply(transform=_torso), "refused", "partial scan",

@@ -5,9 +5,9 @@ the table). To keep CI fast:
 
 * cases the loader or the command line's early checks decide run with the model patched to
   fail if reached — which also proves they are decided before any fitting;
-* cases the fit decides (a chair, a sphere, a torso, the clean body, scanner dust) run for
-  real on the 40-body test model with short fits (4 rounds): they test the contract, not
-  accuracy;
+* cases the fit decides (a chair, a sphere, a torso, the clean body, scanner dust,
+  non-manifold fins) run for real on the 40-body test model with short fits (4 rounds): they
+  test the contract, not accuracy (the bench runs them with the real model and settings);
 * handled cases that the loader repairs are shown to give the clean body's scan (same
   model-frame vertices and normals), so fitting them is fitting the clean scan; their
   command line run then reuses the clean body's fit.

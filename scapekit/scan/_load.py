@@ -168,7 +168,7 @@ class Scan:
         them): scanner dust (loose pieces), duplicate vertices or triangles, zero-area
         triangles, non-manifold edges, inside-out winding, a unit as unusual as kilometres,
         a texture or material file the OBJ names but that is missing, a skeleton already in
-        the file (ignored). Empty for a clean scan.
+        the file (ignored), a point cloud (no faces). Empty for a clean mesh.
     """
 
     path: Path
@@ -284,6 +284,9 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     # STL has one vertex per corner, a textured mesh one per UV at seams: duplicates by design
     surface, cross, warnings = _surface(path, points, faces, welded,
                                         warn_duplicates=file_type != "stl" and uvs is None)
+    if is_point_cloud:
+        warnings.append(f"{path}: holds points and no faces: it can be fitted (without normals) "
+                        "but not rigged or reshaped")
     weights = _vertex_areas(points, surface, cross)
     extents = np.ptp(points, axis=0)
     detected: dict[str, Any] = {
