@@ -378,3 +378,25 @@ def test_glb_with_the_walk_passes_the_khronos_validator(template, tmp_path):
         errors = [m for m in issues["messages"] if m["severity"] == 0]
         assert issues["numErrors"] == 0, errors
         assert report["info"]["animationCount"] == 1
+
+
+def test_skin_clip_is_the_fixtures_skinning(walked, template):
+    from scapekit.export.animation import skin_clip
+
+    keys = [0, 7, 20]
+    frames, joints = skin_clip(template.vertices, template.skeleton(walked.skeleton).weights, walked.clip,
+                               keys=keys, **walked.rig)
+    np.testing.assert_allclose(frames, walked.bodies[keys], atol=1e-12)
+    np.testing.assert_allclose(joints, walked.P[keys], atol=1e-12)
+
+
+def test_viewer_playback_steps_the_buffers(walked, template):
+    from scapekit.viz import MeshViewer
+
+    frames = walked.bodies[:3]
+    viewer = MeshViewer(frames[0], template.faces)
+    controls = viewer.playback(frames)
+    controls.children[1].value = 2
+    np.testing.assert_allclose(viewer.geometry.attributes["position"].array, frames[2].astype(np.float32))
+    with pytest.raises(ValueError, match="vertices_frames"):
+        viewer.playback(frames[:, :10])

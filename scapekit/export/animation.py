@@ -715,3 +715,35 @@ def pose_clip(clip, *, rest_frames, joints, parents, bone_names):
             R[:, j] = R[:, p] @ local_r
             P[:, j] = P[:, p] + np.einsum("nab,nb->na", R[:, p], local_t)
     return R, P
+
+
+def skin_clip(vertices, weights, clip, *, rest_frames, joints, parents, bone_names, keys=None):
+    """The mesh posed at each key of a clip by linear blend skinning (eq. 2), as a viewer shows it.
+
+    Parameters
+    ----------
+    vertices : (n_verts, 3) float array
+        Bind-pose positions (the frame ``joints`` are in).
+    weights : (n_verts, n_joints) float array or sparse matrix
+    clip : dict
+        From :func:`walk_cycle` (called with the same ``joints``).
+    keys : sequence of int, optional
+        Which keys (default: all).
+
+    Returns
+    -------
+    vertices : (n_keys, n_verts, 3) float array
+    joints : (n_keys, n_joints, 3) float array
+    """
+    from ..geometry import linear_blend_skinning
+
+    rest_frames = np.asarray(rest_frames, float)
+    joints = np.asarray(joints, float)
+    R, P = pose_clip(clip, rest_frames=rest_frames, joints=joints, parents=parents, bone_names=bone_names)
+    keys = range(len(R)) if keys is None else keys
+    out = []
+    for k in keys:
+        G = R[k] @ np.swapaxes(rest_frames, 1, 2)
+        t = P[k] - np.einsum("jab,jb->ja", G, joints)
+        out.append(linear_blend_skinning(vertices, weights, G, t))
+    return np.stack(out), P[list(keys)]

@@ -516,6 +516,45 @@ class MeshViewer:
         self.update(colors=rgb)
         return rgb
 
+    def playback(self, vertices_frames, joints_frames=None, *, fps=30):
+        """Play a sequence of poses (an animation clip skinned by
+        :func:`scapekit.export.animation.skin_clip`): an ipywidgets ``Play`` and frame slider
+        whose every step calls :meth:`update`, so only buffers change.
+
+        Parameters
+        ----------
+        vertices_frames : array_like, shape (n_frames, n_verts, 3)
+        joints_frames : array_like, shape (n_frames, n_joints, 3), optional
+        fps : float
+
+        Returns
+        -------
+        ipywidgets.HBox
+            The play button and the frame slider; display it next to ``widget``. Its
+            ``.children[1]`` (an ``IntSlider``) may be linked to other viewers' sliders to
+            play several avatars in step.
+        """
+        import ipywidgets as widgets
+
+        frames = np.asarray(vertices_frames, dtype=np.float64)
+        if frames.ndim != 3 or frames.shape[1:] != (self.n_verts, 3):
+            raise ValueError(f"vertices_frames should be (n_frames, {self.n_verts}, 3), got "
+                             f"{_shape_str(frames.shape)}")
+        joint_frames = None if joints_frames is None else np.asarray(joints_frames, dtype=np.float64)
+        if joint_frames is not None and len(joint_frames) != len(frames):
+            raise ValueError(f"joints_frames has {len(joint_frames)} frames, vertices_frames {len(frames)}")
+        play = widgets.Play(value=0, min=0, max=len(frames) - 1, step=1, interval=int(1000 / fps),
+                            description="play")
+        slider = widgets.IntSlider(value=0, min=0, max=len(frames) - 1, description="frame")
+        widgets.jslink((play, "value"), (slider, "value"))
+
+        def show(change):
+            k = int(change["new"])
+            self.update(vertices=frames[k], joints=None if joint_frames is None else joint_frames[k])
+
+        slider.observe(show, names="value")
+        return widgets.HBox([play, slider])
+
     # ------------------------------------------------------------------
     def _repr_mimebundle_(self, **kwargs):
         """Display the renderer widget when the viewer is a cell's result."""
