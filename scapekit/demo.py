@@ -107,14 +107,12 @@ def run_demo(out: Path, *, n_bodies: int = 1000, progress=print) -> list[Path]:
     from ._io import atomic_write_bytes
 
     written.append(atomic_write_bytes(out / "measurements.csv", buffer.getvalue().encode()))
-    try:
-        from .export import write_player_html
-    except ImportError:
-        write_player_html = None
-    if write_player_html is not None:
-        captions = [f"{label}<br>" + ", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in m.items())
-                    for label, _, m in avatars]
-        written.append(Path(write_player_html(out / "index.html", [(label, p) for label, p, _ in avatars],
-                                              captions=captions)))
+    from .export import write_player_html
+
+    captions = [", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in m.items()) + " cm"
+                for _, _, m in avatars]
+    written.append(Path(write_player_html(out / "index.html", [(label, p) for label, p, _ in avatars],
+                                          captions=captions, title="scapekit demo: one scan, four avatars")))
+    step("wrote index.html: open it in a browser (offline) to see the avatars walk")
     step("done")
     return written
