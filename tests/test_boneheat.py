@@ -24,10 +24,12 @@ def _tube(n_rings=101, sections=32, radius=0.05, length=1.0):
     V = np.concatenate([ring + [0, 0, zk] for zk in z] + [[[0, 0, z[0]], [0, 0, z[-1]]]])
     i, k = np.meshgrid(np.arange(n_rings - 1), np.arange(sections), indexing="ij")
     a, b = i * sections + k, i * sections + (k + 1) % sections
-    F = [np.stack([a, b, b + sections], -1).reshape(-1, 3), np.stack([a, b + sections, a + sections], -1).reshape(-1, 3)]
+    F = [np.stack([a, b, b + sections], -1).reshape(-1, 3),
+         np.stack([a, b + sections, a + sections], -1).reshape(-1, 3)]
+    k = np.arange(sections)
     bottom, top, last = len(V) - 2, len(V) - 1, (n_rings - 1) * sections
-    F += [np.stack([np.full(sections, bottom), (np.arange(sections) + 1) % sections, np.arange(sections)], 1),
-          np.stack([np.full(sections, top), last + np.arange(sections), last + (np.arange(sections) + 1) % sections], 1)]
+    F += [np.stack([np.full(sections, bottom), (k + 1) % sections, k], 1),
+          np.stack([np.full(sections, top), last + k, last + (k + 1) % sections], 1)]
     return V, np.concatenate(F)
 
 

@@ -14,7 +14,7 @@ from ..errors import ScapekitError
 
 SCHEMA_VERSION = 1
 
-__all__ = ["Rig", "rig_scan"]
+__all__ = ["Rig", "rig_scan", "bone_tails"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,35 @@ class Rig:
                    report=header["report"])
 
 
+def bone_tails(fit, model, joints, rotations=None, translations=None):
+    """Bone tails for joints placed on the scan: the posed bone vectors of M' from each joint.
+
+    Parameters
+    ----------
+    fit : scapekit.fit.Fit
+    model : scapekit.model.ShapeModel
+    joints : (n_joints, 3) float array
+        Bone heads on the scan (``Rig.joints``).
+    rotations, translations : (n_joints, 3, 3) and (n_joints, 3) float arrays, optional
+        The fitted pose's rest-relative bone transforms (computed when not given).
+
+    Returns
+    -------
+    (n_joints, 3) float array
+        ``joints + (posed model tail − posed model head)``, metres, model frame.
+    """
+    if rotations is None:
+        import jax.numpy as jnp
+
+        from ..model import axis_angle_to_matrix, forward_kinematics
+
+        R, t, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)), jnp.asarray(model.rest_frames),
+                                     jnp.asarray(model.joints(fit.betas)), model.parents)
+        rotations, translations = np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64)
+    posed_tails = np.einsum("jab,jb->ja", rotations, model.tails(fit.betas)) + translations
+    return np.asarray(joints) + fit.scale * posed_tails @ fit.rotation.T + fit.translation - fit.joints
+
+
 def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
     """Carry the fitted model's skeleton and weights onto the scan.
 
@@ -111,9 +140,7 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
         result = harmonic_weights(V, F, fit.vertices, model.faces, model.weights, pairing="scan")
         weights, report = result.weights, dict(result.report)
     elif method == "boneheat" and faces is not None:
-        # bone vectors of M' (posed model tails minus heads) carried onto the scan's joints
-        posed_tails = np.einsum("jab,jb->ja", R, model.tails(fit.betas)) + t
-        tails = joints + fit.scale * posed_tails @ fit.rotation.T + fit.translation - fit.joints
+        tails = bone_tails(fit, model, joints, R, t)
         result = bone_heat_weights(V, F, joints, tails, deform=np.asarray(model.weights).sum(axis=0) > 0,
                                    model_vertices=fit.vertices, model_faces=model.faces,
                                    model_weights=model.weights)
