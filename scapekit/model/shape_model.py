@@ -146,10 +146,20 @@ class ShapeModel:
         return ((x - self.gradient_mean) @ self.gradient_components.T) / self.scales
 
     def to_jax(self):
-        """The differentiable JAX model (:class:`scapekit.model.MorphableModel`)."""
+        """The differentiable JAX model (:class:`scapekit.model.MorphableModel`).
+
+        Built once per model and dtype (the conversion copies ~200 MB and contracts the joint
+        regressor with the basis, about a second) and then reused.
+        """
+        import jax.numpy as jnp
+
         from .jax_model import MorphableModel
 
-        return MorphableModel.from_shape_model(self)
+        cache = self.__dict__.setdefault("_jax_cache", {})
+        key = str(jnp.zeros(()).dtype)
+        if key not in cache:
+            cache[key] = MorphableModel.from_shape_model(self)
+        return cache[key]
 
     # ------------------------------------------------------------------ save / load
     _ARRAYS = ("faces", "template_vertices", "mean_vertices", "basis", "gradient_mean",
