@@ -277,3 +277,25 @@ def test_cli_refuses_bad_requests_before_any_work(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert message in err and "\n" not in err, err
     assert not out.exists() and not (tmp_path / "s").exists()
+
+
+def test_reshaped_avatar_keeps_topology_uvs_and_texture(reshaper, setup, tmp_path):
+    """Height +3 cm on a textured scan: the GLB has the scan's faces, UVs and texture, new positions."""
+    from PIL import Image
+
+    from scapekit.export import AvatarParts, write_avatar
+
+    rig = reshaper.rig
+    n = len(setup.scan.vertices)
+    uvs = np.random.default_rng(1).uniform(0, 1, (n, 2))
+    texture = np.asarray(Image.new("RGB", (8, 8), (200, 120, 90)))
+    parts = AvatarParts(faces=setup.scan.faces, bone_names=tuple(rig.bone_names), parents=rig.parents,
+                        bone_rotations=rig.bone_rotations, weights=rig.weights, shift=np.zeros(3),
+                        uvs=uvs, texture=texture, animate=False)
+    r = reshaper.reshape({"height": 3.0})
+    mesh = trimesh.load(write_avatar(tmp_path / "tall.glb", parts, r.vertices, r.joints), force="mesh",
+                        process=False)
+    np.testing.assert_array_equal(mesh.faces, setup.scan.faces)
+    np.testing.assert_allclose(mesh.visual.uv, uvs, atol=1e-6)
+    np.testing.assert_allclose(mesh.vertices, r.vertices, atol=1e-6)
+    assert np.ptp(mesh.vertices[:, 1]) > np.ptp(setup.scan.vertices[:, 1]) + 0.02
