@@ -322,7 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scan", help="scan file (.obj .ply .stl .off .glb .gltf)")
     p.add_argument("-o", "--output", required=True, help="rigged avatar, .glb")
     p.add_argument("--save-rig", help="also save the rig stage (.npz)")
-    p.add_argument("--weights", choices=["harmonic", "barycentric"], default="harmonic")
+    p.add_argument("--weights", choices=["harmonic", "barycentric", "boneheat"], default="harmonic",
+                   help="skin weights: eq. 7 (default), the barycentric or the bone-heat baseline")
     _scan_options(p, force_help="rig even if the fit fails its check")
     p.set_defaults(func=cmd_rig)
     p = sub.add_parser("reshape", help=cmd_reshape.__doc__.splitlines()[0])
