@@ -84,6 +84,18 @@ def _chromium() -> str:
     return path
 
 
+@pytest.fixture
+def chromium() -> str:
+    """Chromium's path, once both it and Playwright are known to be there (checked before
+    anything is started)."""
+    path = _chromium()
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        _missing("playwright is not installed (pip install -e '.[browser]')")
+    return path
+
+
 def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -216,12 +228,8 @@ def _png(data: bytes) -> np.ndarray:
     return np.asarray(Image.open(BytesIO(data)).convert("RGB"), dtype=np.int16)
 
 
-def test_notebook05_slider_redraws_in_chromium(jupyterlab, artifacts, capsys):
-    chromium = _chromium()
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _missing("playwright is not installed (pip install -e '.[browser]')")
+def test_notebook05_slider_redraws_in_chromium(chromium, jupyterlab, artifacts, capsys):
+    from playwright.sync_api import sync_playwright
 
     console_errors: list[str] = []
     page_errors: list[str] = []

@@ -41,7 +41,7 @@ from urllib.parse import urlsplit
 import numpy as np
 import pytest
 
-from test_browser import LAUNCH_ARGS, _chromium, _missing, _png
+from test_browser import LAUNCH_ARGS, _missing, _png, chromium  # noqa: F401 (fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -191,12 +191,8 @@ def test_widget_javascript_is_vendored(site):
     assert "application/vnd.jupyter.widget-view+json" in viewer
 
 
-def test_viewer_page_renders_offline_in_chromium(site, capsys):
-    chromium = _chromium()
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _missing("playwright is not installed (pip install -e '.[browser]')")
+def test_viewer_page_renders_offline_in_chromium(chromium, site, capsys):
+    from playwright.sync_api import sync_playwright
     import functools
     import http.server
     import threading
