@@ -287,6 +287,23 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_figures(args) -> int:
+    """Regenerate the paper's Figures 3-9 as PNGs, with the measured numbers beside them."""
+    from .figures import PAPER_FIGURES, write_paper_figures
+
+    if args.bodies < 2:
+        raise ScapekitError(f"--bodies must be at least 2, got {args.bodies}")
+    if args.scan_verts < 13_380:
+        raise ScapekitError(f"--scan-verts must be at least the template's 13,380, got {args.scan_verts}")
+    out = _output_folder(Path(args.output))
+    tic = time.perf_counter()
+    write_paper_figures(out, n_bodies=args.bodies, scan_verts=args.scan_verts, progress=_progress)
+    _progress(f"done in {time.perf_counter() - tic:.1f} s:")
+    for name in [f for f, _, _ in PAPER_FIGURES] + ["figures.json", "README.md"]:
+        print(f"  {out / name}", flush=True)
+    return 0
+
+
 def _scan_options(p, force_help):
     """Options every command that reads a scan takes."""
     p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in", "km"], help="override unit detection")
@@ -349,6 +366,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--yes", action="store_true", help="allow a grid of more than 100 variants")
     _scan_options(p, force_help="make stimuli even if the fit fails its check")
     p.set_defaults(func=cmd_stimuli)
+    p = sub.add_parser("figures", help=cmd_figures.__doc__.splitlines()[0])
+    p.add_argument("-o", "--output", default="paper-figures", help="output folder (default paper-figures)")
+    p.add_argument("--bodies", type=int, default=1000, help="database size of the model (default 1000)")
+    p.add_argument("--scan-verts", type=int, default=60_000, metavar="N",
+                   help="vertices of the synthetic scan the figures use (default 60,000)")
+    p.set_defaults(func=cmd_figures)
     for p in sub.choices.values():  # `scapekit fit SCAN --debug` works as well
         p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     return parser
