@@ -555,6 +555,28 @@ class MeshViewer:
         slider.observe(show, names="value")
         return widgets.HBox([play, slider])
 
+    def save_html(self, path, *, title=None):
+        """Write this view as one self-contained HTML file that renders offline.
+
+        A snapshot of the current buffers, camera and colours; see
+        :func:`scapekit.viz.save_html` (which also lays out several viewers side by side).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The ``.html`` file to write (atomically; the folder must exist).
+        title : str, optional
+            The page title.
+
+        Returns
+        -------
+        pathlib.Path
+            ``path``.
+        """
+        from ._html_export import save_html
+
+        return save_html(self.widget, path, title=title)
+
     # ------------------------------------------------------------------
     def _repr_mimebundle_(self, **kwargs):
         """Display the renderer widget when the viewer is a cell's result."""
