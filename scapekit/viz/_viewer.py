@@ -392,6 +392,12 @@ class MeshViewer:
             frame_pts = v if j is None else np.vstack([v, j])
             fov = 35.0
             pos, target, dist, radius = _frame_camera(frame_pts, fov, width / height)
+            # The scene is shifted so the framed centre is the origin: pythreejs' OrbitControls
+            # aims the camera at the origin before its `target` reaches the browser, so a
+            # target elsewhere showed the view tilted (the head out of frame) until touched.
+            self.content = p3.Group(children=objects, position=[-float(x) for x in target])
+            objects = [self.content]
+            pos, target = pos - target, np.zeros(3)
             key = p3.DirectionalLight(
                 color="white", intensity=0.6, position=[0.5 * radius, radius, 0.0]
             )
