@@ -246,22 +246,48 @@ class Reshaper:
         tic = time.perf_counter()
         d = self.requested_change(deltas, targets, correlated=correlated)
         goal = self.before + d
-        betas = self.fit.betas + self.directions @ d
+        # The reshaped scan is exactly affine in u (β = β' + B u, X = X₀ + Σ u_b X_b, see
+        # :meth:`preview`), so the solve is a 6-unknown Newton iteration on the scan's own
+        # measurements m(X(u)) = goal: each step measures (cheap, landmark products) and takes
+        # the Jacobian by central differences at the current u; no linear solve of the scan.
+        # Steps that do not reduce the largest residual are halved (backtracking).
         history = []
+        u = d.copy()
+        measure = lambda v: self._measure(self.preview(v)[0])  # noqa: E731
+        got = measure(u)
+        error = float(np.abs(goal - got).max())
+        history.append(error)
         for it in range(max_iterations):
-            M, _ = self.body(betas)
-            X = self.transfer.apply(M)
-            got = self._measure(X)
-            residual = goal - got
-            history.append(float(np.abs(residual).max()))
-            if history[-1] <= tolerance_cm:
+            if error <= tolerance_cm:
                 break
-            betas = betas + self.directions @ residual
+            J = np.stack([(measure(u + 0.5 * e) - measure(u - 0.5 * e)) for e in np.eye(len(u))], axis=1)
+            try:
+                step = np.linalg.solve(J, goal - got)
+            except np.linalg.LinAlgError:
+                break
+            norm = np.linalg.norm(goal - got)
+            for _ in range(8):
+                trial = u + step
+                trial_got = measure(trial)
+                if np.linalg.norm(goal - trial_got) < norm:
+                    break
+                step = step / 2
+            else:
+                break
+            u, got = trial, trial_got
+            error = float(np.abs(goal - got).max())
+            history.append(error)
+        betas = self.fit.betas + self.directions @ u
+        X = self.transfer.apply(self.body(betas)[0])   # the full solve of the chosen β
+        got = self._measure(X)
+        error = float(np.abs(goal - got).max())
         joints = self.rig.joints_for(X) if self.rig is not None else None
         report = {"iterations": len(history), "max_error_cm": history, "seconds": time.perf_counter() - tic,
                   "correlated": bool(correlated)}
-        if history[-1] > 1.0:
-            report["warning"] = f"the reshaped scan misses a request by {history[-1]:.2f} cm"
+        report["error_cm"] = error
+        if error > 1.0:
+            report["warning"] = (f"the reshaped scan misses a request by {error:.2f} cm (the scan is far "
+                                 "from the database's bodies, or its landmarks are poorly placed)")
         return Reshape(betas=betas, vertices=X, joints=joints if joints is not None else np.zeros((0, 3)),
                        before=dict(zip(self.names, map(float, self.before))),
                        requested=dict(zip(self.names, map(float, goal))),
