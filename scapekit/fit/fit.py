@@ -41,6 +41,10 @@ class FitOptions:
     min_rounds: int = 8
     hypothesis_rounds: int = 5
     tolerance_mm: float = 0.05
+    #: a fit whose mean pair distance is still above this (mm) is not stopped for stalling: on a
+    #: noisy T-pose scan the pairs improve slowly (15 -> 8 mm over 24 rounds) with plateaus
+    #: that the stall rule took for convergence.
+    converged_mm: float = 6.0
     fraction: float = 0.1
     n_model_pairs: int = 1024
     n_scan_pairs: int = 2048
@@ -253,7 +257,7 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
                      f"{100 * share:.0f}% pairs compatible")
         stalled = stalled + 1 if previous - score < options.tolerance_mm else 0
         previous = min(previous, score)
-        if round_ + 1 >= options.min_rounds and stalled >= 2:
+        if round_ + 1 >= options.min_rounds and stalled >= 2 and score < options.converged_mm:
             break
     info = {"yaw_deg": float(np.degrees(yaw)), "arms": arms, "pose_bones": fitter.pose_bones,
             "hypothesis_s": hypothesis_s, "fit_s": time.perf_counter() - tic - hypothesis_s,

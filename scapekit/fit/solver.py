@@ -192,14 +192,19 @@ def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weig
     """
     index = pairs[0]
     betas = params["betas"]
+    # The paired vertices' sparse skin weights (their few largest, as ``sparse_weights``
+    # keeps them) scattered into dense (N, J) rows: (N, J) @ (J, ...) products are BLAS
+    # matmuls, measured ~20x faster here than gathering each vertex's bones.
     w_index, w_value = w_sparse[0][index], w_sparse[1][index]
+    rows = jnp.broadcast_to(jnp.arange(len(index))[:, None], w_index.shape)
+    W = jnp.zeros((len(index), model.n_joints), w_value.dtype).at[rows, w_index].add(w_value)
     joints = model.mean_joints + jnp.tensordot(betas, model.joint_basis, axes=1)
     (R, _, _), local = _bones(model, pose_index, params["pose"], joints)
     G = axis_angle_to_matrix(params["rotation"])
     s = jnp.exp(params["log_scale"])
 
     # Per paired vertex, the blend of its bones' rotations: q(β) = M v(β) + Σ_l w_l t_l(β).
-    M = jnp.sum(w_value[:, :, None, None] * R[w_index], axis=1)              # (N, 3, 3)
+    M = (W @ R.reshape(-1, 9)).reshape(-1, 3, 3)                             # (N, 3, 3)
     v0 = model.mean_vertices[index]
 
     def bone_t(h):  # bone translations for joints h, rotations fixed: affine in h
@@ -207,11 +212,14 @@ def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weig
 
     t0 = bone_t(model.mean_joints)
     dt = jax.vmap(bone_t)(model.mean_joints[None] + model.joint_basis) - t0[None]   # (K, J, 3)
-    q0 = jnp.einsum("nab,nb->na", M, v0) + jnp.sum(w_value[:, :, None] * t0[w_index], axis=1)
-    Q = (jnp.einsum("nab,cnb->cna", M, model.basis[:, index])
-         + jnp.einsum("nk,cnka->cna", w_value, dt[:, w_index]))                   # (K, N, 3)
+    q0 = jnp.einsum("nab,nb->na", M, v0) + W @ t0
+    B = model.basis[:, index]                                                # (K, N, 3)
+    # M_n B_cn written as three broadcast products (an einsum with n as a batch axis is slow)
+    Q = (M[None, :, :, 0] * B[:, :, 0, None] + M[None, :, :, 1] * B[:, :, 1, None]
+         + M[None, :, :, 2] * B[:, :, 2, None]
+         + jnp.einsum("nj,cja->cna", W, dt))                                 # (K, N, 3)
     P0 = s * q0 @ G.T                                  # placed, before translation
-    PB = s * jnp.einsum("cna,ba->cnb", Q, G)           # (K, N, 3)
+    PB = s * (Q.reshape(-1, 3) @ G.T).reshape(Q.shape)  # (K, N, 3)
 
     _, target, normal, weight = pairs
     scale = weight / weights.data
