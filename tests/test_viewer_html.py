@@ -46,6 +46,17 @@ def _viewer(scale=1.0, width=400, height=320):
                       parents=[-1, 0, 1], width=width, height=height, background=BACKGROUND)
 
 
+def _textured_viewer():
+    """A sphere whose UVs point into the top (red) half of a red-over-blue texture."""
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=0.5)
+    uvs = np.column_stack([np.full(len(sphere.vertices), 0.5), np.full(len(sphere.vertices), 0.75)])
+    texture = np.zeros((8, 8, 3), np.uint8)
+    texture[:4] = (230, 20, 20)   # top rows: red (v > 0.5)
+    texture[4:] = (20, 20, 230)   # bottom rows: blue
+    return MeshViewer(sphere.vertices, sphere.faces, uvs=uvs, texture=texture, width=400, height=320,
+                      background=BACKGROUND)
+
+
 class _Page(HTMLParser):
     def __init__(self):
         super().__init__()
@@ -160,6 +171,7 @@ def test_export_renders_offline_in_chromium(tmp_path, capsys):
     pages = {
         "one": _viewer().save_html(tmp_path / "one.html", title="one viewer"),
         "two": save_html([_viewer(), _viewer(scale=0.7, width=300)], tmp_path / "two.html"),
+        "textured": _textured_viewer().save_html(tmp_path / "textured.html"),
     }
     results, shots = {}, []
     with sync_playwright() as pw:
@@ -201,7 +213,10 @@ def test_export_renders_offline_in_chromium(tmp_path, capsys):
                     shots.append(shot)
                 page.screenshot(path=str(artifacts / f"{name}_page.png"))
                 shots.append(artifacts / f"{name}_page.png")
-                results[name] = dict(n_views=n_views, canvases=canvases.count(), drawn=drawn,
+                rgb = _png(pngs[0])[..., :3].astype(int)
+                red = float(np.mean((rgb[..., 0] > 120) & (rgb[..., 2] < 90)))
+                blue = float(np.mean((rgb[..., 2] > 120) & (rgb[..., 0] < 90)))
+                results[name] = dict(n_views=n_views, canvases=canvases.count(), drawn=drawn, red=red, blue=blue,
                                      off_site=off_site, files=files, path=path,
                                      console_errors=console_errors, page_errors=page_errors)
                 context.close()
@@ -210,6 +225,8 @@ def test_export_renders_offline_in_chromium(tmp_path, capsys):
     with capsys.disabled():
         print("\nviewer-html screenshots:\n" + "\n".join(f"  {s}" for s in shots))
 
+    tex = results["textured"]
+    assert tex["red"] > 0.05 and tex["blue"] < 0.001, f"texture not shown as sampled: {tex['red']}, {tex['blue']}"
     for name, r in results.items():
         assert r["off_site"] == [], f"{name}: the page asked the network for {r['off_site']}"
         assert r["files"] == [r["path"].as_uri()], f"{name}: files read: {r['files']}"

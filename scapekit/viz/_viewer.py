@@ -246,6 +246,11 @@ class MeshViewer:
     colors : array_like of float, shape (n_verts, 3) or (3,), optional
         Per-vertex RGB in [0, 1] (a single RGB triple colours all vertices).
         Defaults to a light grey.
+    uvs : array_like of float, shape (n_verts, 2), optional
+        Texture coordinates (origin bottom-left, as :class:`scapekit.scan.Scan` keeps them).
+    texture : PIL.Image.Image or uint8 array (h, w, 3|4), optional
+        Base-colour image, shown with ``uvs`` (a scan's own texture); it multiplies the
+        vertex colours, so :meth:`set_scalar` maps still tint it.
     width, height : int
         Canvas size in pixels.
     background : str
@@ -281,6 +286,8 @@ class MeshViewer:
         joints=None,
         parents=None,
         colors=None,
+        uvs=None,
+        texture=None,
         width: int = 600,
         height: int = 600,
         background: str = "#f4f4f4",
@@ -333,19 +340,35 @@ class MeshViewer:
             self._index = p3.BufferAttribute(
                 array=f.astype(np.uint32).ravel(), normalized=False
             )
-            self.geometry = p3.BufferGeometry(
-                attributes={
-                    "position": self._position,
-                    "normal": self._normal,
-                    "color": self._color,
-                    "index": self._index,
-                }
-            )
+            attributes = {"position": self._position, "normal": self._normal,
+                          "color": self._color, "index": self._index}
+            texture_map = None
+            if texture is not None:
+                if uvs is None:
+                    raise ValueError("a texture needs uvs (one (u, v) per vertex)")
+                uv = np.asarray(uvs, dtype=np.float32)
+                if uv.shape != (self.n_verts, 2) or not np.isfinite(uv).all():
+                    raise ValueError(f"uvs should be a finite ({self.n_verts}, 2) float array, "
+                                     f"got shape {_shape_str(uv.shape)}")
+                attributes["uv"] = p3.BufferAttribute(array=uv, normalized=False)
+                img = np.asarray(texture.convert("RGBA") if hasattr(texture, "convert") else texture)
+                if img.ndim != 3 or img.shape[2] not in (3, 4) or img.dtype != np.uint8:
+                    raise ValueError("texture should be a PIL image or an (h, w, 3|4) uint8 array")
+                if img.shape[2] == 3:
+                    img = np.concatenate([img, np.full(img.shape[:2] + (1,), 255, np.uint8)], axis=2)
+                # three.js samples v upwards from the first row: flip the image rows
+                texture_map = p3.DataTexture(data=np.ascontiguousarray(img[::-1]), format="RGBAFormat",
+                                             type="UnsignedByteType", magFilter="LinearFilter",
+                                             minFilter="LinearFilter")
+                if colors is None:
+                    self._color.array = np.ones((self.n_verts, 3), np.float32)
+            self.geometry = p3.BufferGeometry(attributes=attributes)
             self.material = p3.MeshStandardMaterial(
                 vertexColors="VertexColors",
                 roughness=0.8,
                 metalness=0.0,
                 side="DoubleSide",
+                **({"map": texture_map} if texture_map is not None else {}),
             )
             # frustumCulled=False: three.js caches the bounding sphere, so a
             # mesh deformed far from its first shape could be culled wrongly.
