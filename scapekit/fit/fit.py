@@ -290,12 +290,15 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     if len(points) < 500:
         raise BadInputError(f"{scan.path}: {len(points)} points are too few to fit a body (need 500+)")
     normals = None if scan.is_point_cloud else np.asarray(scan.normals, dtype=np.float64)
-    template = load_template()
     names = list(model.bone_names)
     pose_init = {}
-    if model.skeleton in [p["skeleton"] for p in template.poses.values()]:
-        full = template.pose_axis_angles("t-pose", model.skeleton)
-        pose_init["t-pose"] = full[[names.index(b) for b in POSE_BONES if b in names]]
+    full = model.info.get("t_pose")
+    if full is None:  # a model built before the T-pose was kept in it
+        template = load_template()
+        if model.skeleton in [p["skeleton"] for p in template.poses.values()]:
+            full = template.pose_axis_angles("t-pose", model.skeleton)
+    if full is not None:
+        pose_init["t-pose"] = np.asarray(full)[[names.index(b) for b in POSE_BONES if b in names]]
     tic = time.perf_counter()
     params, history, info = fit_points(model, points, normals, options=options,
                                        pose_init=pose_init, progress=progress)

@@ -108,6 +108,10 @@ def build_model(database: BodyDatabase, *, template: Template | None = None,
         "n_components": n,
         "timings": clock,
     }
+    # The template's T-pose as θ for this skeleton (the fit's arms-spread hypothesis), kept
+    # here so fitting does not have to load the whole template for it.
+    if skeleton in [p["skeleton"] for p in template.poses.values()]:
+        info["t_pose"] = np.round(template.pose_axis_angles("t-pose", skeleton), 8).tolist()
     return ShapeModel(
         faces=F.astype(np.int64),
         template_vertices=V,

@@ -10,7 +10,7 @@ import numpy as np
 
 from .._io import load_npz, save_npz
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 __all__ = ["ShapeModel"]
 
