@@ -20,9 +20,9 @@ __all__ = ["bundled_scan", "run_demo", "VARIANTS"]
 
 #: the demo's reshaped variants: file stem, caption, changes (cm), correlated.
 VARIANTS = (
-    ("avatar-taller", "taller: height +8 cm (limbs follow the database)", {"height": 8.0}, True),
-    ("avatar-heavier", "heavier: belly depth ('weight') +4 cm", {"weight": 4.0}, False),
-    ("avatar-long-legs", "longer legs: leg length +6 cm", {"leg_length": 6.0}, False),
+    ("avatar-taller", "taller +8 cm", {"height": 8.0}, True),   # limbs follow the database
+    ("avatar-heavier", "belly +4 cm", {"weight": 4.0}, False),  # 'weight': navel-to-back depth
+    ("avatar-long-legs", "legs +6 cm", {"leg_length": 6.0}, False),
 )
 
 SCAN_SEED = 1001
@@ -109,8 +109,9 @@ def run_demo(out: Path, *, n_bodies: int = 1000, progress=print) -> list[Path]:
     written.append(atomic_write_bytes(out / "measurements.csv", buffer.getvalue().encode()))
     from .export import write_player_html
 
-    captions = [", ".join(f"{k.replace('_', ' ')} {v:.1f}" for k, v in m.items()) + " cm"
-                for _, _, m in avatars]
+    captions = [f"height {m['height']:.1f} · weight {m['weight']:.1f}\n"
+                f"chest {m['chest']:.1f} · hip {m['hip']:.1f}\n"
+                f"legs {m['leg_length']:.1f} · arms {m['arm_length']:.1f} cm" for _, _, m in avatars]
     written.append(Path(write_player_html(out / "index.html", [(label, p) for label, p, _ in avatars],
                                           captions=captions, title="scapekit demo: one scan, four avatars")))
     step("wrote index.html: open it in a browser (offline) to see the avatars walk")
