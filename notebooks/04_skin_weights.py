@@ -47,7 +47,7 @@ from IPython.display import display
 from scapekit.assets import load_template
 from scapekit.fit import FitOptions, fit_scan
 from scapekit.model import load_or_build_model
-from scapekit.rig import interpolation_matrix, pose_rig, rig_scan
+from scapekit.rig import interpolation_matrix, limb_pose, pose_rig, rig_scan
 from scapekit.scan import load_scan
 from scapekit.synthetic import make_synthetic_scan
 from scapekit.viz import MeshViewer
@@ -123,19 +123,10 @@ display(widgets.HBox([widgets.VBox([widgets.Label(m), v.widget]) for m, v in vie
 # the mean distance, in mm, from the same pose skinned with the *true* weights.
 
 # %%
-frames = rigs["harmonic"].bone_rotations  # bind frames; a model-frame axis a is Rᵀa locally
-
-
 def pose_from(raise_arms, bend_elbows, bend_knee):
-    theta = np.zeros((len(names), 3))
-    for side, sign in (("l", 1.0), ("r", -1.0)):
-        j = names.index(f"upperarm_{side}")
-        theta[j] = raise_arms * (frames[j].T @ np.array([0.0, 0.0, sign]))
-        theta[names.index(f"lowerarm_{side}")] = [bend_elbows, 0.0, 0.0]
-    j = names.index("thigh_l")
-    theta[j] = bend_knee * 0.7 * (frames[j].T @ np.array([-1.0, 0.0, 0.0]))
-    theta[names.index("calf_l")] = [bend_knee, 0.0, 0.0]
-    return theta
+    """θ for the sliders: `scapekit.rig.limb_pose` raises the arms (about the body's forward
+    axis, expressed in each upper arm's bind frame), bends the elbows and the left knee."""
+    return limb_pose(rigs["harmonic"], raise_arms, bend_elbows, bend_knee)
 
 
 sliders = {"raise_arms": widgets.FloatSlider(value=0.0, min=-0.3, max=1.5, step=0.05, description="arms"),

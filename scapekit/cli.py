@@ -120,26 +120,9 @@ def _save_stage(stage, path) -> int:
     return _write_outputs((path, stage.save))
 
 
-def fit_to_glb(fit, model, path):
-    """Write the fitted model M' as a skinned GLB: metres, Y up, in the scan's own placement."""
-    import jax.numpy as jnp
-    import numpy as np
-
-    from .export import write_glb
-    from .model import axis_angle_to_matrix, forward_kinematics
-
-    rest_joints = model.joints(fit.betas)
-    R, _, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)),
-                                 jnp.asarray(model.rest_frames), jnp.asarray(rest_joints), model.parents)
-    bone_world = fit.rotation @ np.asarray(R, dtype=np.float64) @ model.rest_frames
-    shift = np.asarray(fit.scan_frame["translation"])  # undo only the loader's translation
-    return write_glb(path, fit.vertices - shift, model.faces, bone_names=list(model.bone_names),
-                     parents=model.parents, joint_positions=fit.joints - shift,
-                     bone_rotations=bone_world, weights=model.weights, name="scapekit fit")
-
-
 def cmd_fit(args) -> int:
     """Fit the morphable model to a scan (no landmarks) and write it as a skinned GLB."""
+    from .export import write_fit
     from .fit import fit_scan
 
     out = _check_output_file(Path(args.output), ".glb")
@@ -161,7 +144,7 @@ def cmd_fit(args) -> int:
     if not fit.passed and not args.force:
         raise ScapekitError("the fit failed its quality check (" + "; ".join(fit.quality["reasons"])
                             + "); nothing written — pass --force to write it anyway")
-    return _write_outputs((out, lambda path: fit_to_glb(fit, model, path)), (save, fit.save))
+    return _write_outputs((out, lambda path: write_fit(path, fit, model)), (save, fit.save))
 
 
 def rig_to_glb(scan, rig, path):

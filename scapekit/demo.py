@@ -56,7 +56,7 @@ def bundled_scan(path: Path, *, target_verts: int = 60_000) -> Path:
 
 def run_demo(out: Path, *, n_bodies: int = 1000, progress=print) -> list[Path]:
     """Run the pipeline into ``out`` (which must exist); returns the files written."""
-    from .export import AvatarParts, write_avatar
+    from .export import AvatarParts, write_avatar, write_fit
     from .fit import fit_scan
     from .model import load_or_build_model
     from .reshape import ATTRIBUTES, Reshaper, load_or_build_regression
@@ -79,9 +79,7 @@ def run_demo(out: Path, *, n_bodies: int = 1000, progress=print) -> list[Path]:
     fit = fit_scan(scan, model)
     step(f"fitted: {fit.summary()}")
     written.append(Path(fit.save(out / "fit.npz")))
-    from .cli import fit_to_glb
-
-    written.append(Path(fit_to_glb(fit, model, out / "fit.glb")))
+    written.append(Path(write_fit(out / "fit.glb", fit, model)))
     rig = rig_scan(scan, fit, model)
     step(f"rigged: eq. 6 joints, {rig.method} weights")
     parts = AvatarParts.from_rig(scan, rig)

@@ -610,23 +610,6 @@ def fig6_weight_interpolation(stages, path, *, bone="upperarm_l") -> dict:
     return numbers
 
 
-def test_pose(rig, raise_arms, bend_elbows, bend_knee) -> np.ndarray:
-    """θ (n_joints, 3) that raises both arms, bends both elbows and the left knee (radians)."""
-    names, frames = list(rig.bone_names), rig.bone_rotations  # a model-frame axis a is Rᵀa locally
-    theta = np.zeros((len(names), 3))
-    for side, sign in (("l", 1.0), ("r", -1.0)):
-        j = names.index(f"upperarm_{side}")
-        theta[j] = raise_arms * (frames[j].T @ np.array([0.0, 0.0, sign]))
-        theta[names.index(f"lowerarm_{side}")] = [bend_elbows, 0.0, 0.0]
-    j = names.index("thigh_l")
-    theta[j] = bend_knee * 0.7 * (frames[j].T @ np.array([-1.0, 0.0, 0.0]))
-    theta[names.index("calf_l")] = [bend_knee, 0.0, 0.0]
-    return theta
-
-
-test_pose.__test__ = False  # not a pytest test
-
-
 def fig8_posing_artefacts(stages, path, *, pose="everything", vmax_mm=20.0) -> dict:
     """Fig. 8: the scan posed with each method's weights, coloured by the error against the
     same pose skinned with the true weights (same skeleton, so only the weights differ).
@@ -634,7 +617,7 @@ def fig8_posing_artefacts(stages, path, *, pose="everything", vmax_mm=20.0) -> d
     Numbers, per method: ½·L1 of the weights, and the mean posed-vertex error (mm) in each of
     :data:`TEST_POSES`; the 99th percentile in the pose drawn.
     """
-    from .rig import pose_rig
+    from .rig import limb_pose, pose_rig
 
     s = stages
     base = s.rigs["harmonic"]
@@ -642,7 +625,7 @@ def fig8_posing_artefacts(stages, path, *, pose="everything", vmax_mm=20.0) -> d
                "posed_mean_mm": {m: {} for m in s.rigs}, "posed_p99_mm": {}}
     drawn = {}
     for name, args in TEST_POSES.items():
-        theta = test_pose(base, *args)
+        theta = limb_pose(base, *args)
         truth, _ = pose_rig(base, theta, s.scan.vertices, weights=s.true_weights)
         for m, rig in s.rigs.items():
             posed, _ = pose_rig(rig, theta, s.scan.vertices)

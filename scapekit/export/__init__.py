@@ -9,4 +9,5 @@ from ._gltf import write_glb as write_glb
 from .animation import pose_clip, walk_cycle, walk_cycle_for_rig  # noqa: F401 (re-exports)
 from ._avatar import AvatarParts as AvatarParts
 from ._avatar import write_avatar as write_avatar
+from ._avatar import write_fit as write_fit
 from ._html import write_player_html as write_player_html

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["AvatarParts", "write_avatar"]
+__all__ = ["AvatarParts", "write_avatar", "write_fit"]
 
 
 @dataclass(frozen=True)
@@ -67,3 +67,20 @@ def write_avatar(path, parts: AvatarParts, vertices, joints, *, name="scapekit a
                      joint_positions=joints, bone_rotations=parts.bone_rotations, weights=parts.weights,
                      uvs=parts.uvs, texture=parts.texture, vertex_colors=parts.vertex_colors,
                      animations=animations, name=name)
+
+
+def write_fit(path, fit, model):
+    """Write the fitted model M' as a skinned GLB: metres, Y up, in the scan's own placement."""
+    import jax.numpy as jnp
+
+    from ..model import axis_angle_to_matrix, forward_kinematics
+    from ._gltf import write_glb
+
+    rest_joints = model.joints(fit.betas)
+    R, _, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)),
+                                 jnp.asarray(model.rest_frames), jnp.asarray(rest_joints), model.parents)
+    bone_world = fit.rotation @ np.asarray(R, dtype=np.float64) @ model.rest_frames
+    shift = np.asarray(fit.scan_frame["translation"])  # undo only the loader's translation
+    return write_glb(path, fit.vertices - shift, model.faces, bone_names=list(model.bone_names),
+                     parents=model.parents, joint_positions=fit.joints - shift,
+                     bone_rotations=bone_world, weights=model.weights, name="scapekit fit")

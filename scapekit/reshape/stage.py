@@ -46,26 +46,30 @@ class PosedBody:
     def __init__(self, model, fit):
         import jax.numpy as jnp
 
-        from ..model import axis_angle_to_matrix, forward_kinematics
+        from ..model import axis_angle_to_matrix
 
         self.model, self.fit = model, fit
-        R, _, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)), jnp.asarray(model.rest_frames),
-                                     jnp.asarray(model.joints(fit.betas)), model.parents)
-        self.rotations = np.asarray(R, dtype=np.float64)
-        self._blend = np.einsum("vj,jab->vab", model.weights, self.rotations)
-        self.parents = np.asarray(model.parents)
+        self._local = axis_angle_to_matrix(jnp.asarray(fit.pose))
+        self._rest_frames = jnp.asarray(model.rest_frames)
+        R, _, _ = self._kinematics(model.joints(fit.betas))
+        self.rotations = R
+        self._blend = np.einsum("vj,jab->vab", model.weights, R)
+
+    def _kinematics(self, heads):
+        """The shared forward kinematics (:func:`scapekit.model.forward_kinematics`) for rest joints."""
+        import jax.numpy as jnp
+
+        from ..model import forward_kinematics
+
+        out = forward_kinematics(self._local, self._rest_frames, jnp.asarray(heads), self.model.parents)
+        return tuple(np.asarray(a, dtype=np.float64) for a in out)
 
     def __call__(self, betas):
         """Posed, placed vertices (n_verts, 3) and joints (n_joints, 3) for β."""
-        m, R = self.model, self.rotations
-        rest, heads = m.body(betas), m.joints(betas)
-        posed_heads = heads.copy()
-        for j, p in enumerate(self.parents):
-            if p >= 0:
-                posed_heads[j] = R[p] @ (heads[j] - heads[p]) + posed_heads[p]
-        t = posed_heads - np.einsum("jab,jb->ja", R, heads)
+        m, f = self.model, self.fit
+        rest = m.body(betas)
+        _, t, posed_heads = self._kinematics(m.joints(betas))
         posed = np.einsum("vab,vb->va", self._blend, rest) + m.weights @ t
-        f = self.fit
         return f.scale * posed @ f.rotation.T + f.translation, f.scale * posed_heads @ f.rotation.T + f.translation
 
 

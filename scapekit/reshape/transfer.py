@@ -40,6 +40,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import BadInputError
 from ..geometry import gradient_operator, triangle_normals, vertex_areas
+from ..geometry.sparse_solve import MASS_REGULARIZATION, spd_solver, usable_faces
 
 __all__ = ["DeformationTransfer", "triangle_correspondence"]
 
@@ -50,7 +51,6 @@ MAX_DISTANCE = 0.05
 MAX_ANGLE = 60.0
 #: candidates tried (nearest model triangle centroids) when the closest one is not compatible.
 CANDIDATES = 8
-MASS_REGULARIZATION = 1e-8
 
 
 def triangle_correspondence(scan_vertices, scan_faces, model_vertices, model_faces, *,
@@ -117,7 +117,6 @@ class DeformationTransfer:
 
     def __init__(self, scan_vertices, scan_faces, model_vertices, model_faces, *,
                  floor_band=0.01, max_distance=MAX_DISTANCE, max_angle=MAX_ANGLE):
-        from ..rig.harmonic import _factor, _good_faces
         from ..rig.transfer import _faces, _points
 
         X0 = _points(scan_vertices, "scan vertices", "n_scan_verts")
@@ -129,7 +128,7 @@ class DeformationTransfer:
         V = _points(model_vertices, "model vertices", "n_verts")
         FM = _faces(model_faces, len(V), "model faces")
         tic = time.perf_counter()
-        good = _good_faces(X0, F)
+        good = usable_faces(X0, F)
         F = F[good]
         self.n_scan_verts, self.n_model_verts = len(X0), len(V)
         self.scan_vertices = X0
@@ -171,11 +170,9 @@ class DeformationTransfer:
         pin = np.where(used, delta * mass, 1.0)
         self._rhs_model = (GtA @ Kmat).tocsr()                                 # (n_scan, n_model)
         self._rhs_const = GtA @ C.reshape(-1, 3) + pin[:, None] * X0
-        self._pin = pin
         t1 = time.perf_counter()
-        self._solve, factorization = _factor((L + sp.diags(pin)).tocsc(), "auto")
+        self._solve, factorization = spd_solver((L + sp.diags(pin)).tocsc())
         factor_s = time.perf_counter() - t1
-        self.model_vertices = V
         low = X0[:, 1] <= X0[:, 1].min() + floor_band
         self.soles = np.flatnonzero(low)
         self.report = {"correspondence_s": correspondence_s, "factor_s": factor_s,

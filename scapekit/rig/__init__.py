@@ -16,4 +16,5 @@ from .transfer import interpolation_matrix as interpolation_matrix
 from .transfer import transfer_joint_coordinates as transfer_joint_coordinates
 from .stage import Rig as Rig
 from .stage import rig_scan as rig_scan
+from .posing import limb_pose as limb_pose
 from .posing import pose_rig as pose_rig

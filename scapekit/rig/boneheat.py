@@ -45,7 +45,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ..errors import BadInputError
 from ..geometry import cotangent_laplacian, vertex_areas
-from .harmonic import MASS_REGULARIZATION, _factor, _good_faces
+from ..geometry.sparse_solve import MASS_REGULARIZATION, spd_solver, usable_faces
 from .transfer import _faces, _points, _weights, barycentric_weights, normalize_rows
 
 __all__ = ["BoneHeatWeights", "bone_heat_weights", "segment_distances"]
@@ -236,7 +236,7 @@ def bone_heat_weights(vertices, faces, heads, tails, *, deform=None, heat_consta
     if tolerance is None:
         tolerance = 2e-3 * float(np.linalg.norm(np.ptp(vertices, axis=0)))
 
-    good = _good_faces(vertices, faces)
+    good = usable_faces(vertices, faces)
     kept = faces[good]
     bones = np.flatnonzero(deform)
 
@@ -266,7 +266,7 @@ def bone_heat_weights(vertices, faces, heads, tails, *, deform=None, heat_consta
         L = cotangent_laplacian(vertices, kept)
         delta = MASS_REGULARIZATION * np.abs(L.diagonal()[mass > 0]).mean() / mass[mass > 0].mean()
         A = (L + sp.diags(mass * heat + delta * mass)).tocsr()[solvable][:, solvable].tocsc()
-        solve, used = _factor(A, factorization)
+        solve, used = spd_solver(A, factorization)
         factor_seconds = time.perf_counter() - tic
         rhs = (mass * heat)[solvable, None] * p[solvable]
         temperature[solvable] = solve(np.ascontiguousarray(rhs))

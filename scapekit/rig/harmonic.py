@@ -64,6 +64,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import BadInputError
 from ..geometry import cotangent_laplacian, vertex_areas, vertex_normals
+from ..geometry.sparse_solve import MASS_REGULARIZATION, spd_solver, usable_faces
 from .transfer import (_faces, _points, _weights, barycentric_weights, closest_triangle_barycentrics,
                        normalize_rows)
 
@@ -72,23 +73,7 @@ __all__ = ["HarmonicSolver", "HarmonicWeights", "harmonic_weights", "compatible_
 
 _PAIRINGS = ("model", "scan")
 
-#: a triangle counts as degenerate when 2·area / (longest edge)² is below this (its smallest
-#: angle is then below ~1e-10 rad, where cotangents stop meaning anything).
-DEGENERATE_QUALITY = 1e-10
-
-#: multiple of the (scaled) mass matrix added to the Laplacian; see the module docstring.
-MASS_REGULARIZATION = 1e-8
-
 SOURCE_BOUNDARY, SOURCE_HARMONIC, SOURCE_BARYCENTRIC = 0, 1, 2
-
-
-def _good_faces(vertices, faces):
-    """Mask of triangles with distinct corners and non-negligible area."""
-    a, b, c = (vertices[faces[:, k]] for k in range(3))
-    double_area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    longest = np.max(np.stack([np.einsum("ij,ij->i", e, e) for e in (b - a, c - b, a - c)]), axis=0)
-    distinct = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])
-    return distinct & (double_area > DEGENERATE_QUALITY * longest) & (longest > 0)
 
 
 class HarmonicSolver:
@@ -143,7 +128,7 @@ class HarmonicSolver:
                                 f"got {factorization!r}")
         self.n_verts = n
         self.boundary = boundary
-        good = _good_faces(vertices, faces)
+        good = usable_faces(vertices, faces)
         self.n_degenerate_faces = int((~good).sum())
         kept = faces[good]
 
@@ -172,7 +157,7 @@ class HarmonicSolver:
             A = (L + sp.diags(delta * mass)).tocsr()
             self._L_fb = A[self.free][:, boundary].tocsr()
             A_ff = A[self.free][:, self.free].tocsc()
-            self._solve_free, self.factorization = _factor(A_ff, factorization)
+            self._solve_free, self.factorization = spd_solver(A_ff, factorization)
         self.factor_seconds = time.perf_counter() - t0
 
     def solve(self, values):
@@ -201,31 +186,6 @@ class HarmonicSolver:
             rhs = -np.asarray(self._L_fb @ values)
             out[self.free] = self._solve_free(np.ascontiguousarray(rhs))
         return out[:, 0] if vector else out
-
-
-def _factor(A, which):
-    """A solve function for the SPD matrix A (CSC), by cholespy or SuperLU."""
-    if which in ("auto", "cholespy"):
-        try:
-            from cholespy import CholeskySolverD, MatrixType
-
-            coo = A.tocoo()
-            solver = CholeskySolverD(A.shape[0], coo.row.astype(np.int32), coo.col.astype(np.int32),
-                                     coo.data.astype(np.float64), MatrixType.COO)
-
-            def solve(b):
-                x = np.zeros_like(b)
-                solver.solve(b, x)
-                return x
-
-            return solve, "cholespy"
-        except Exception:  # missing wheel, or CHOLMOD refused the matrix
-            if which == "cholespy":
-                raise
-    from scipy.sparse.linalg import splu
-
-    lu = splu(A, permc_spec="COLAMD")
-    return lu.solve, "splu"
 
 
 @dataclass(frozen=True)

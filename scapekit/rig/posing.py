@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pose_rig"]
+__all__ = ["pose_rig", "limb_pose"]
 
 
 def pose_rig(rig, pose, vertices, weights=None):
@@ -43,3 +43,22 @@ def pose_rig(rig, pose, vertices, weights=None):
     posed = linear_blend_skinning(np.asarray(vertices, dtype=np.float64), np.asarray(w, dtype=np.float64),
                                   np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64))
     return posed, np.asarray(heads, dtype=np.float64)
+
+
+def limb_pose(rig, raise_arms, bend_elbows, bend_knee) -> np.ndarray:
+    """θ (n_joints, 3) that raises both arms, bends both elbows and the left knee (radians).
+
+    The test poses of notebook 04 and Fig. 8: ``raise_arms`` turns each upper arm about the
+    model's forward axis (in its bind frame), the elbows and the left knee bend about their
+    hinge axis (local X), the left thigh flexes by 0.7 of the knee angle.
+    """
+    names, frames = list(rig.bone_names), rig.bone_rotations  # a model-frame axis a is Rᵀa locally
+    theta = np.zeros((len(names), 3))
+    for side, sign in (("l", 1.0), ("r", -1.0)):
+        j = names.index(f"upperarm_{side}")
+        theta[j] = raise_arms * (frames[j].T @ np.array([0.0, 0.0, sign]))
+        theta[names.index(f"lowerarm_{side}")] = [bend_elbows, 0.0, 0.0]
+    j = names.index("thigh_l")
+    theta[j] = bend_knee * 0.7 * (frames[j].T @ np.array([-1.0, 0.0, 0.0]))
+    theta[names.index("calf_l")] = [bend_knee, 0.0, 0.0]
+    return theta
