@@ -41,9 +41,10 @@ class FitOptions:
     min_rounds: int = 8
     hypothesis_rounds: int = 5
     tolerance_mm: float = 0.05
-    #: a fit whose mean pair distance is still above this (mm) is not stopped for stalling: on a
-    #: noisy T-pose scan the pairs improve slowly (15 -> 8 mm over 24 rounds) with plateaus
-    #: that the stall rule took for convergence.
+    #: a fit whose mean pair distance is still above this (mm) is not stopped for stalling: a
+    #: fit that starts far off improves slowly, with plateaus the stall rule would take for
+    #: convergence (seen on a noisy T-pose scan, 15 -> 8 mm over 24 rounds, before the start
+    #: was centred by surface rather than by vertex mean).
     converged_mm: float = 6.0
     fraction: float = 0.1
     n_model_pairs: int = 1024
@@ -111,6 +112,17 @@ def _arm_hypotheses(points, yaw, hypotheses):
     return hypotheses
 
 
+def _surface_centre(points, cell=0.02):
+    """Centre of the surface a point set samples, independent of its sampling density.
+
+    The mean of the occupied cells of a 2 cm grid: a scan's vertices are spread by area, the
+    template's crowd on the head and hands (a third of them are the head's), so plain vertex
+    means differ by ~15 cm vertically on the same body.
+    """
+    cells = np.unique(np.floor(np.asarray(points) / cell).astype(np.int64), axis=0)
+    return (cells.mean(axis=0) + 0.5) * cell
+
+
 class _Fitter:
     def __init__(self, model, points, normals, options: FitOptions, pose_init):
         self.options = options
@@ -123,6 +135,7 @@ class _Fitter:
         self.points = np.asarray(points, dtype=np.float64)
         self.normals = None if normals is None else np.asarray(normals, dtype=np.float64)
         self.tree = cKDTree(self.points)
+        self.centre = _surface_centre(self.points)
         self.rng = np.random.default_rng(options.seed)
         self.pose_init = pose_init
         self.height = float(np.ptp(model.body()[:, 1]))
@@ -157,13 +170,13 @@ class _Fitter:
         # Height is mostly β's job (the first component is overall size); the global scale
         # starts at 1 and only absorbs what the database cannot.
         scale = 1.0
-        centre = self.points.mean(axis=0)
+        centre = self.centre
         params = initial_params(self.jm, len(self.pose_bones), yaw=yaw, scale=scale,
                                 dtype=self.dtype)
         if arms != "rest":
             params["pose"] = jnp.asarray(self.pose_init[arms], self.dtype)
         v, _ = self.posed(params)
-        params["translation"] = jnp.asarray(centre - v.mean(axis=0), self.dtype)
+        params["translation"] = jnp.asarray(centre - _surface_centre(v), self.dtype)
         return params
 
     def pose_round(self, params, stiffness=1.0):
