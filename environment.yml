@@ -29,3 +29,4 @@ dependencies:
     - libigl==2.6.3
     - cholespy==2.2.0
     - pygltflib==1.16.5
+    - flatbuffers==26.12.11

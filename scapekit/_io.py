@@ -65,14 +65,59 @@ def save_npz(path: str | os.PathLike, header: dict[str, Any], arrays: dict[str, 
     return atomic_write_bytes(path, buffer.getvalue())
 
 
-def load_npz(path: str | os.PathLike, stage: str, schema_version: int) -> tuple[dict, dict]:
-    """Load a stage file saved by :func:`save_npz`, checking its stage name and schema."""
+def _mapped_members(path: Path) -> dict[str, np.ndarray]:
+    """The uncompressed ``.npy`` members of an ``.npz``, as read-only arrays on a memory map.
+
+    ``np.load`` memory-maps a ``.npy`` but reads every member of an ``.npz``; a member stored
+    without compression is a ``.npy`` at a known offset, so it can be mapped too. Only the
+    pages a caller touches are read (fitting never touches the model's 131 MB of PCA
+    components in feature space). Compressed members are read as usual.
+    """
+    import mmap
+
+    arrays = {}
+    with open(path, "rb") as handle, zipfile.ZipFile(handle) as zf:
+        mapped = mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ)
+        for info in zf.infolist():
+            key = info.filename.removesuffix(".npy")
+            if info.compress_type != zipfile.ZIP_STORED:
+                with zf.open(info) as member:
+                    arrays[key] = np.lib.format.read_array(member, allow_pickle=False)
+                continue
+            handle.seek(info.header_offset)
+            local = handle.read(30)  # the local file header: its name and extra field lengths
+            start = info.header_offset + 30 + int.from_bytes(local[26:28], "little") \
+                + int.from_bytes(local[28:30], "little")
+            handle.seek(start)
+            version = np.lib.format.read_magic(handle)
+            read_header = {(1, 0): np.lib.format.read_array_header_1_0,
+                           (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+            shape, fortran, dtype = read_header(handle) if read_header else ((), False, np.dtype(object))
+            if dtype.hasobject:  # an unknown .npy version, or objects: read it the usual way
+                with zf.open(info) as member:
+                    arrays[key] = np.lib.format.read_array(member, allow_pickle=False)
+                continue
+            count = int(np.prod(shape, dtype=np.int64))
+            array = np.frombuffer(mapped, dtype=dtype, count=count, offset=handle.tell())
+            arrays[key] = array.reshape(shape, order="F" if fortran else "C")
+    return arrays
+
+
+def load_npz(path: str | os.PathLike, stage: str, schema_version: int, *,
+             mmap: bool = False) -> tuple[dict, dict]:
+    """Load a stage file saved by :func:`save_npz`, checking its stage name and schema.
+
+    ``mmap=True`` maps uncompressed members instead of reading them (read-only arrays).
+    """
     path = Path(path)
     if not path.is_file():
         raise BadInputError(f"{path}: no such file")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
+        if mmap:
+            arrays = _mapped_members(path)
+        else:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {k: data[k] for k in data.files}
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
         raise BadInputError(f"{path}: not a scapekit stage file ({exc})") from None
     if "header" not in arrays:

@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .._jax import saved_program
 from ..model.jax_model import MorphableModel, axis_angle_to_matrix, forward_kinematics
 
 __all__ = ["FitWeights", "POSE_BONES", "initial_params", "posed_model", "solve_pose", "solve_shape",
@@ -115,6 +116,7 @@ def _place(params, x):
     return jnp.exp(params["log_scale"]) * x @ G.T + params["translation"][None]
 
 
+@saved_program
 @eqx.filter_jit
 def posed_model(model: MorphableModel, pose_index, params):
     """All posed, globally placed model vertices and joints: M(θ, β) on the scan."""
@@ -149,6 +151,7 @@ def _pose_residuals(y, args):
     return jnp.concatenate([_pair_residuals(p, pairs, w)] + priors)
 
 
+@saved_program
 @eqx.filter_jit
 def solve_pose(model: MorphableModel, pose_index, params, pairs, w_sparse, weights: FitWeights,
                max_steps: int = 5, pose_sigma=None):
@@ -175,6 +178,7 @@ def solve_pose(model: MorphableModel, pose_index, params, pairs, w_sparse, weigh
     return {**params, **sol.value}, sol.stats["num_steps"]
 
 
+@saved_program
 @eqx.filter_jit
 def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weights: FitWeights,
                 prior_gain=1.0, damping=0.0):

@@ -105,7 +105,8 @@ class MorphableModel(eqx.Module):
         R = model.joint_regressor
         # Joints are affine in β too (MVC of an affine body plus a linear correction).
         mean_joints = R @ model.mean_vertices + model.joint_offset
-        joint_basis = np.einsum("jv,cvd->cjd", R, model.basis) + model.joint_correction
+        # (a BLAS tensordot: the same contraction as einsum "jv,cvd->cjd", ~10x faster)
+        joint_basis = np.tensordot(R, model.basis, axes=(1, 1)).transpose(1, 0, 2) + model.joint_correction
         return cls(
             mean_vertices=jnp.asarray(model.mean_vertices, dtype),
             basis=jnp.asarray(model.basis, dtype),
