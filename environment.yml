@@ -12,6 +12,7 @@ dependencies:
   - jaxlib=0.10.2
   - equinox=0.13.8
   - optimistix=0.1.0
+  - lineax=0.1.1
   - jaxtyping=0.3.11
   - matplotlib-base=3.11.2
   - jupyterlab=4.6.7

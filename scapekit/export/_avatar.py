@@ -71,15 +71,11 @@ def write_avatar(path, parts: AvatarParts, vertices, joints, *, name="scapekit a
 
 def write_fit(path, fit, model):
     """Write the fitted model M' as a skinned GLB: metres, Y up, in the scan's own placement."""
-    import jax.numpy as jnp
-
-    from ..model import axis_angle_to_matrix, forward_kinematics
+    from ..model import pose_skeleton
     from ._gltf import write_glb
 
-    rest_joints = model.joints(fit.betas)
-    R, _, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)),
-                                 jnp.asarray(model.rest_frames), jnp.asarray(rest_joints), model.parents)
-    bone_world = fit.rotation @ np.asarray(R, dtype=np.float64) @ model.rest_frames
+    R, _, _ = pose_skeleton(fit.pose, model.rest_frames, model.joints(fit.betas), model.parents)
+    bone_world = fit.rotation @ R @ model.rest_frames
     shift = np.asarray(fit.scan_frame["translation"])  # undo only the loader's translation
     return write_glb(path, fit.vertices - shift, model.faces, bone_names=list(model.bone_names),
                      parents=model.parents, joint_positions=fit.joints - shift,

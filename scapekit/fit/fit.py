@@ -124,7 +124,7 @@ def _surface_centre(points, cell=0.02):
 
 
 class _Fitter:
-    def __init__(self, model, points, normals, options: FitOptions, pose_init):
+    def __init__(self, model, points, normals, options: FitOptions, pose_init, tree=None):
         self.options = options
         self.jm = model.to_jax()
         self.faces = np.asarray(model.faces)
@@ -134,7 +134,7 @@ class _Fitter:
         self.pose_index = jnp.asarray([names.index(b) for b in self.pose_bones])
         self.points = np.asarray(points, dtype=np.float64)
         self.normals = None if normals is None else np.asarray(normals, dtype=np.float64)
-        self.tree = cKDTree(self.points)
+        self.tree = cKDTree(self.points) if tree is None else tree
         self.centre = _surface_centre(self.points)
         self.rng = np.random.default_rng(options.seed)
         self.pose_init = pose_init
@@ -202,7 +202,7 @@ def _score(pairs: Pairs):
 
 
 def fit_points(model, points, normals=None, *, options: FitOptions | None = None,
-               pose_init: dict | None = None, progress=None):
+               pose_init: dict | None = None, progress=None, tree=None):
     """Fit M(θ, β) to scan points in the model frame (Y up, soles near y = 0).
 
     Parameters
@@ -213,6 +213,8 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     options : FitOptions
     pose_init : dict of str -> (n_pose_bones, 3) array
         Arm-pose hypotheses besides ``"rest"`` (e.g. ``"t-pose"``).
+    tree : scipy.spatial.cKDTree, optional
+        A k-d tree of ``points``, if the caller has one (built here otherwise).
 
     Returns
     -------
@@ -227,7 +229,7 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
 
     enable_compilation_cache()
     options = options or FitOptions()
-    fitter = _Fitter(model, points, normals, options, pose_init or {})
+    fitter = _Fitter(model, points, normals, options, pose_init or {}, tree)
     history = []
     tic = time.perf_counter()
 
@@ -313,8 +315,9 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     if full is not None:
         pose_init["t-pose"] = np.asarray(full)[[names.index(b) for b in POSE_BONES if b in names]]
     tic = time.perf_counter()
+    tree = cKDTree(points)
     params, history, info = fit_points(model, points, normals, options=options,
-                                       pose_init=pose_init, progress=progress)
+                                       pose_init=pose_init, progress=progress, tree=tree)
     jm = model.to_jax()
     pose_index = jnp.asarray([names.index(b) for b in info["pose_bones"]])
     vertices, joints = posed_model(jm, pose_index, params)
@@ -322,7 +325,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     joints = np.asarray(joints, dtype=np.float64)
 
     residuals = surface_distances(points, vertices, model.faces)
-    body_to_scan = cKDTree(points).query(vertices)[0]
+    body_to_scan = tree.query(vertices)[0]
     stats = {
         "mean_mm": 1000 * float(residuals.mean()),
         "rms_mm": 1000 * float(np.sqrt(np.mean(residuals**2))),
@@ -333,7 +336,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     }
     full_pose = np.zeros((model.n_joints, 3))
     full_pose[np.asarray(pose_index)] = np.asarray(params["pose"])
-    from ..model.jax_model import axis_angle_to_matrix
+    from scipy.spatial.transform import Rotation
 
     scale = float(np.exp(params["log_scale"]))
     betas = np.asarray(params["betas"], dtype=np.float64)
@@ -342,7 +345,8 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     frame = scan.frame
     return Fit(
         pose=full_pose, betas=betas,
-        rotation=np.asarray(axis_angle_to_matrix(params["rotation"]), dtype=np.float64),
+        # (SciPy's Rodrigues: JAX's run op by op in a fresh process costs 0.3 s)
+        rotation=Rotation.from_rotvec(np.array(params["rotation"], dtype=np.float64)).as_matrix(),
         translation=np.asarray(params["translation"], dtype=np.float64), scale=scale,
         vertices=vertices, joints=joints, residuals=residuals, stats=stats, quality=quality,
         history=history,

@@ -8,12 +8,15 @@ poses use); the rest pose is θ = 0.
 
 from __future__ import annotations
 
+from functools import partial
+
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-__all__ = ["MorphableModel", "axis_angle_to_matrix", "forward_kinematics"]
+__all__ = ["MorphableModel", "axis_angle_to_matrix", "forward_kinematics", "pose_skeleton"]
 
 
 def axis_angle_to_matrix(axis_angle: Float[Array, "... 3"]) -> Float[Array, "... 3 3"]:
@@ -72,6 +75,26 @@ def forward_kinematics(local_rotations, rest_frames, heads, parents):
         posed = jnp.where(at_level[:, None], moved, posed)
     translations = posed - jnp.einsum("jab,jb->ja", rotations, heads)
     return rotations, translations, posed
+
+
+@partial(jax.jit, static_argnums=3)
+def _pose_skeleton(pose, rest_frames, heads, parents):
+    return forward_kinematics(axis_angle_to_matrix(pose), rest_frames, heads, parents)
+
+
+def pose_skeleton(pose, rest_frames, heads, parents):
+    """:func:`forward_kinematics` of axis-angle θ, NumPy in and out, as one jitted program.
+
+    For the stages that pose a skeleton once (rig, export): run op by op, the same
+    computation dispatches ~40 small programs, ~0.5 s in a fresh process.
+
+    Returns
+    -------
+    rotations, translations, posed_heads : float64 arrays, as :func:`forward_kinematics`
+    """
+    out = _pose_skeleton(jnp.asarray(pose), jnp.asarray(rest_frames), jnp.asarray(heads),
+                         tuple(int(p) for p in parents))
+    return tuple(np.asarray(x, dtype=np.float64) for x in out)
 
 
 def _depths(parents):

@@ -27,18 +27,15 @@ def pose_rig(rig, pose, vertices, weights=None):
     joints : (n_joints, 3) float array
         Posed bone heads.
     """
-    import jax.numpy as jnp
-
     from ..geometry import linear_blend_skinning
-    from ..model import axis_angle_to_matrix, forward_kinematics
+    from ..model import pose_skeleton
 
     pose = np.asarray(pose, dtype=np.float64)
     if pose.shape != (len(rig.bone_names), 3):
         from ..errors import BadInputError
 
         raise BadInputError(f"pose should be ({len(rig.bone_names)}, 3) axis-angles, got {pose.shape}")
-    R, t, heads = forward_kinematics(axis_angle_to_matrix(jnp.asarray(pose)), jnp.asarray(rig.bone_rotations),
-                                     jnp.asarray(rig.joints), rig.parents)
+    R, t, heads = pose_skeleton(pose, rig.bone_rotations, rig.joints, rig.parents)
     w = rig.weights if weights is None else weights
     posed = linear_blend_skinning(np.asarray(vertices, dtype=np.float64), np.asarray(w, dtype=np.float64),
                                   np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64))

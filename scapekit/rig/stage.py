@@ -87,13 +87,10 @@ def bone_tails(fit, model, joints, rotations=None, translations=None):
         ``joints + (posed model tail − posed model head)``, metres, model frame.
     """
     if rotations is None:
-        import jax.numpy as jnp
+        from ..model import pose_skeleton
 
-        from ..model import axis_angle_to_matrix, forward_kinematics
-
-        R, t, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)), jnp.asarray(model.rest_frames),
-                                     jnp.asarray(model.joints(fit.betas)), model.parents)
-        rotations, translations = np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64)
+        rotations, translations, _ = pose_skeleton(fit.pose, model.rest_frames, model.joints(fit.betas),
+                                                   model.parents)
     posed_tails = np.einsum("jab,jb->ja", rotations, model.tails(fit.betas)) + translations
     return np.asarray(joints) + fit.scale * posed_tails @ fit.rotation.T + fit.translation - fit.joints
 
@@ -108,9 +105,7 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
     bones alone; :func:`scapekit.rig.bone_heat_weights`).
     A fit that failed its quality check is refused unless ``force``.
     """
-    import jax.numpy as jnp
-
-    from ..model import axis_angle_to_matrix, forward_kinematics
+    from ..model import pose_skeleton
     from .boneheat import bone_heat_weights
     from .harmonic import harmonic_weights
     from .transfer import barycentric_weights, transfer_joint_coordinates
@@ -130,9 +125,7 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
     joints = coords @ V + offset
     joints_s = time.perf_counter() - tic
 
-    R, t, _ = forward_kinematics(axis_angle_to_matrix(jnp.asarray(fit.pose)), jnp.asarray(model.rest_frames),
-                                 jnp.asarray(model.joints(fit.betas)), model.parents)
-    R, t = np.asarray(R, dtype=np.float64), np.asarray(t, dtype=np.float64)
+    R, t, _ = pose_skeleton(fit.pose, model.rest_frames, model.joints(fit.betas), model.parents)
     rotations = fit.rotation @ R @ model.rest_frames
 
     tic = time.perf_counter()
