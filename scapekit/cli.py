@@ -9,6 +9,7 @@ stderr; no output file is left behind by a command that fails.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import traceback
@@ -394,5 +395,26 @@ def main(argv=None) -> int:
             return 1
 
 
+#: Commands that run in this one process and have written and closed every output when
+#: ``main`` returns (``stimuli`` may leave worker processes or a Dask client to shut down).
+_FAST_EXIT = {"model", "demo", "fit", "rig", "reshape", "figures"}
+
+
+def run() -> None:
+    """The ``scapekit`` command: :func:`main`, then exit.
+
+    After a single-process command the interpreter's own teardown (freeing the model, JAX's
+    runtime) takes ~0.45 s of a ~6 s ``scapekit fit``; every file is written atomically and
+    closed by then, so the streams are flushed and the process ends at once.
+    """
+    code = main()
+    command = next((a for a in sys.argv[1:] if not a.startswith("-")), None)
+    if command not in _FAST_EXIT:
+        sys.exit(code)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()

@@ -50,7 +50,7 @@ class FitOptions:
     n_model_pairs: int = 1024
     n_scan_pairs: int = 2048
     max_angle: float = 60.0
-    pose_steps: int = 4
+    pose_steps: int = 2
     shape_damping: float = 20.0
     seed: int = 0
     weights: FitWeights = field(default_factory=FitWeights)
