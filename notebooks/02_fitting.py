@@ -121,8 +121,12 @@ plt.show()
 # between 60 % and 85 % of its height, and turns the model so its left–right axis lies
 # along it. That fixes the facing only up to 180°, so both are tried. The arms may hang
 # (the template's rest A-pose) or spread (a T-pose); the arm span along the shoulder line
-# decides, and both are tried when it is ambiguous. Each hypothesis starts at the scan's
-# height (a global scale) and centroid.
+# decides, and both are tried when it is ambiguous. Each hypothesis starts with the mean
+# shape at scale 1 (β explains height), placed at the centre of the scan's *surface*: the mean
+# of the 2 cm cells it occupies, for the scan and the model alike. The plain vertex mean will
+# not do — a third of the template's vertices are on its head, so its vertex mean sits
+# ~15 cm higher on the body than a scan's, and fits started that low converged slowly into
+# bodies whose knees and elbows were centimetres off.
 #
 # This is the one cell of the notebook that reaches into the library's internals
 # (`_shoulder_yaws`), to draw the four candidates before the fit picks one. To compare them

@@ -9,8 +9,9 @@ a loaded :class:`~scapekit.scan.Scan` and records the scan↔model transform. St
    point forward, settle it (:func:`_facing_yaws`). The arms may hang (A-pose) or spread
    (T-pose): the span along the shoulder line settles that (:func:`_arm_hypotheses`). What
    the cues leave open (cropped feet, half-raised arms) is tried: each remaining hypothesis
-   gets a few stiff rounds and the one whose pairs agree best wins. This replaces the
-   paper's skeleton extraction with cues measured on every benchmark scan.
+   gets a few stiff rounds and the one whose pairs agree best wins. Every start is the mean
+   shape at scale 1, centred on the scan by surface (:func:`_surface_centre`). This replaces
+   the paper's skeleton extraction with cues measured on every benchmark scan.
 2. **ICP rounds.** Nearest compatible pairs in both directions (random tenth, robust weights),
    then the pose step and the shape step of eq. 5 in alternation, until the mean pair
    distance stops improving or the round limit is hit. Each round is recorded.
