@@ -102,17 +102,20 @@ class saved_program:
             return self._loaded[key]
         path = root / "programs" / f"{key}.bin"
         program = None
-        try:
-            if path.is_file():
+        if path.is_file():
+            try:
                 program = jax.export.deserialize(bytearray(path.read_bytes()))
-            else:
+            except Exception:  # noqa: BLE001 — unreadable (truncated, foreign): export afresh
+                program = None
+        if program is None:
+            try:
                 program = self._export(leaves, treedef, static)
                 from ._io import atomic_write_bytes
 
                 path.parent.mkdir(parents=True, exist_ok=True)
                 atomic_write_bytes(path, program.serialize())
-        except Exception:  # noqa: BLE001 — any failure here only costs the tracing time
-            program = None
+            except Exception:  # noqa: BLE001 — any failure here only costs the tracing time
+                program = None
         # jit of the call: later calls dispatch on JAX's fast path (Exported.call re-enters
         # Python each time, ~20 ms a call on the pose step)
         self._loaded[key] = program = None if program is None else jax.jit(program.call)
@@ -129,8 +132,7 @@ class saved_program:
 
         jitted = jax.jit(flat)
         specs = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in leaves]
-        # LAPACK calls (QR in the LM step, Cholesky in the shape step) carry no cross-version
-        # guarantee; the key pins the versions, so the program only ever runs on the jaxlib
+        # LAPACK calls (the factorisations in both steps) carry no cross-version guarantee; the key pins the versions, so the program only ever runs on the jaxlib
         # that wrote it.
         targets = set(re.findall(r"custom_call @(\w+)", jitted.lower(*specs).as_text()))
         checks = [jax.export.DisabledSafetyCheck.custom_call(t) for t in sorted(targets)]

@@ -54,8 +54,9 @@ def test_saved_program_survives_a_corrupt_file(programs, rng):
     _jax.saved_program(_solve)(a, b, 1, "y")
     (path,) = programs.glob("*.bin")
     path.write_bytes(b"not a program")
-    out = _jax.saved_program(_solve)(a, b, 1, "y")  # falls back to the function
+    out = _jax.saved_program(_solve)(a, b, 1, "y")  # exports afresh over the bad file
     np.testing.assert_allclose(out[0]["x"], _solve(a, b, 1, "y")[0]["x"], rtol=1e-12)
+    assert path.read_bytes() != b"not a program"
 
 
 def test_memory_mapped_npz_equals_np_load(tmp_path, rng):
