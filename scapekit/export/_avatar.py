@@ -71,11 +71,9 @@ def write_avatar(path, parts: AvatarParts, vertices, joints, *, name="scapekit a
 
 def write_fit(path, fit, model):
     """Write the fitted model M' as a skinned GLB: metres, Y up, in the scan's own placement."""
-    from ..model import pose_skeleton
     from ._gltf import write_glb
 
-    R, _, _ = pose_skeleton(fit.pose, model.rest_frames, model.joints(fit.betas), model.parents)
-    bone_world = fit.rotation @ R @ model.rest_frames
+    _, _, bone_world = fit.posed_bones(model)
     shift = np.asarray(fit.scan_frame["translation"])  # undo only the loader's translation
     return write_glb(path, fit.vertices - shift, model.faces, bone_names=list(model.bone_names),
                      parents=model.parents, joint_positions=fit.joints - shift,

@@ -88,6 +88,22 @@ class Fit:
                                 + "; ".join(self.quality.get("reasons", [])) + ")")
         return self
 
+    def posed_bones(self, model):
+        """The fitted skeleton's bones: rest-relative rotations and translations of θ′ on the
+        joints of β′ (model frame, before the global placement), and the bind frames — each
+        bone's orientation in M′ (``rotation @ R @ rest_frames``), as the rig and the GLB use.
+
+        Returns
+        -------
+        rotations : (n_joints, 3, 3) float array
+        translations : (n_joints, 3) float array
+        bind_frames : (n_joints, 3, 3) float array
+        """
+        from ..model import pose_skeleton
+
+        R, t, _ = pose_skeleton(self.pose, model.rest_frames, model.joints(self.betas), model.parents)
+        return R, t, self.rotation @ R @ model.rest_frames
+
     def to_scan(self, points):
         """Model-frame points in the scan file's own coordinates."""
         f = self.scan_frame
@@ -134,8 +150,8 @@ def assess(stats, betas, scale, height):
         reasons.append(f"{100 * (1 - stats['scan_coverage']):.0f}% of the scan is more than 3 cm from "
                        "the fitted body (clothing, props, or not a person)")
     if stats["body_coverage"] < 0.8:
-        reasons.append(f"only {100 * stats['body_coverage']:.0f}% of the body lies near the scan: "
-                       "a partial scan (torso or bust only?) cannot be rigged")
+        reasons.append(f"only {100 * stats['body_coverage']:.0f}% of the fitted body lies within 3 cm "
+                       "of the scan: a partial scan (a torso, a bust) or a poor fit cannot be rigged")
     # Held-out database bodies project to max |β_c| up to ~6 and RMS β up to ~1.8
     # (bench: 100 bodies), so these bounds only catch shapes no database body resembles.
     rms = float(np.sqrt(np.mean(np.square(betas))))

@@ -175,7 +175,7 @@ class ShapeModel:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "ShapeModel":
-        # memory-mapped: a fit reads ~60 of the file's 196 MB
+        # memory-mapped: a fit reads the arrays it uses, not the 131 MB of feature-space PCA
         header, arrays = load_npz(path, "model", SCHEMA_VERSION, mmap=True)
         return cls(**arrays, bone_names=tuple(header["bone_names"]),
                    skeleton=header["skeleton"], info=header["info"])

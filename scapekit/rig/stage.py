@@ -87,10 +87,7 @@ def bone_tails(fit, model, joints, rotations=None, translations=None):
         ``joints + (posed model tail − posed model head)``, metres, model frame.
     """
     if rotations is None:
-        from ..model import pose_skeleton
-
-        rotations, translations, _ = pose_skeleton(fit.pose, model.rest_frames, model.joints(fit.betas),
-                                                   model.parents)
+        rotations, translations, _ = fit.posed_bones(model)
     posed_tails = np.einsum("jab,jb->ja", rotations, model.tails(fit.betas)) + translations
     return np.asarray(joints) + fit.scale * posed_tails @ fit.rotation.T + fit.translation - fit.joints
 
@@ -105,7 +102,6 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
     bones alone; :func:`scapekit.rig.bone_heat_weights`).
     A fit that failed its quality check is refused unless ``force``.
     """
-    from ..model import pose_skeleton
     from .boneheat import bone_heat_weights
     from .harmonic import harmonic_weights
     from .transfer import barycentric_weights, transfer_joint_coordinates
@@ -125,8 +121,7 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
     joints = coords @ V + offset
     joints_s = time.perf_counter() - tic
 
-    R, t, _ = pose_skeleton(fit.pose, model.rest_frames, model.joints(fit.betas), model.parents)
-    rotations = fit.rotation @ R @ model.rest_frames
+    R, t, rotations = fit.posed_bones(model)
 
     tic = time.perf_counter()
     if method == "harmonic" and faces is not None:
