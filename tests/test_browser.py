@@ -26,23 +26,22 @@ from __future__ import annotations
 import json
 import os
 import secrets
-import shutil
 import socket
 import subprocess
 import sys
 import time
 import urllib.error
 import urllib.request
-from io import BytesIO
 from pathlib import Path
 from urllib.parse import urlsplit
 
 import numpy as np
 import pytest
 
+from _browser import HARMLESS_CONSOLE_ERRORS, LAUNCH_ARGS, _missing, _png, chromium  # noqa: F401 (fixture)
+
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = ROOT / "notebooks" / "05_reshaping.py"
-IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 
 # The notebook's own knobs, set small for the browser run: the point here is rendering and
 # interaction, not fit quality (tests/test_notebooks.py runs it at its CI size).
@@ -51,49 +50,10 @@ KERNEL_ENV = {
     "SCAPEKIT_SCAN_VERTS": "14000",  # the synthetic scan needs >= the template's 13,380
     "SCAPEKIT_MAX_ROUNDS": "3",
 }
-LAUNCH_ARGS = [
-    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-]
 RUN_ALL_TIMEOUT_S = 240
 SLIDER = "height"
 SLIDER_STEPS = 8  # ArrowRight presses; the sliders step by 0.5 cm, so +4 cm
 
-# Console errors known to be harmless: exact message -> (most times allowed, reason).
-HARMLESS_CONSOLE_ERRORS: dict[str, tuple[int, str]] = {
-    "Error setting state: t.on is not a function": (1, (
-        "pythreejs 2.4.2 + ipywidgets 8: the DirectionalLight's DirectionalLightShadowModel "
-        "gets its `camera` as the placeholder string 'uninitialized' (three.js creates the "
-        "shadow camera itself) and the model's change listener calls Backbone listenTo on "
-        "that string. ipywidgets catches and logs it; only the shadow camera is involved and "
-        "the viewer casts no shadows. Traced with Chrome's debugger paused on the exception "
-        "(a bare MeshViewer shows it, once per DirectionalLight).")),
-}
-
-
-def _missing(what: str) -> None:
-    if IN_CI:
-        pytest.fail(f"{what} (CI=true: the browser test must run; .ci/run installs it)")
-    pytest.skip(what)
-
-
-def _chromium() -> str:
-    path = os.environ.get("SCAPEKIT_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
-    if not Path(path).exists():
-        _missing("Debian chromium not found (apt-get install chromium)")
-    return path
-
-
-@pytest.fixture
-def chromium() -> str:
-    """Chromium's path, once both it and Playwright are known to be there (checked before
-    anything is started)."""
-    path = _chromium()
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        _missing("playwright is not installed (pip install -e '.[browser]')")
-    return path
 
 
 def _free_port() -> int:
@@ -220,12 +180,6 @@ _CELL_ERRORS = """() => {
   });
   return errors;
 }"""
-
-
-def _png(data: bytes) -> np.ndarray:
-    from PIL import Image
-
-    return np.asarray(Image.open(BytesIO(data)).convert("RGB"), dtype=np.int16)
 
 
 def test_notebook05_slider_redraws_in_chromium(chromium, jupyterlab, artifacts, capsys):

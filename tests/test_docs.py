@@ -41,7 +41,7 @@ from urllib.parse import urlsplit
 import numpy as np
 import pytest
 
-from test_browser import LAUNCH_ARGS, _missing, _png, chromium  # noqa: F401 (fixture)
+from _browser import LAUNCH_ARGS, _missing, _png, chromium  # noqa: F401 (fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"

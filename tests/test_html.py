@@ -19,23 +19,18 @@ import hashlib
 import json
 import os
 import re
-import shutil
-from io import BytesIO
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from _browser import LAUNCH_ARGS, _png, chromium  # noqa: F401 (fixture)
 
 from scapekit.errors import BadInputError
 from scapekit.export import write_glb, write_player_html
 
 ROOT = Path(__file__).resolve().parents[1]
 VENDORED = ROOT / "scapekit" / "data" / "web" / "three"
-IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
-LAUNCH_ARGS = [
-    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-]
 STRIDE = 0.6  # metres the test clip's hips travel per cycle, before an avatar's scale
 
 
@@ -165,34 +160,13 @@ def test_bad_input(tmp_path, avatars):
     assert not page.exists()
 
 
-def _missing(what):
-    if IN_CI:
-        pytest.fail(f"{what} (CI=true: the browser check must run)")
-    pytest.skip(what)
-
-
-def _chromium():
-    path = os.environ.get("SCAPEKIT_CHROMIUM") or shutil.which("chromium") or "/usr/bin/chromium"
-    if not Path(path).exists():
-        _missing("Debian chromium not found (apt-get install chromium)")
-    return path
-
-
 def _changed_fraction(a, b):
-    from PIL import Image
-
-    x = np.asarray(Image.open(BytesIO(a)).convert("RGB"), dtype=np.int16)
-    y = np.asarray(Image.open(BytesIO(b)).convert("RGB"), dtype=np.int16)
-    return float((np.abs(x - y).max(axis=-1) > 24).mean())
+    return float((np.abs(_png(a) - _png(b)).max(axis=-1) > 24).mean())
 
 
-def test_page_in_browser(tmp_path, avatars):
-    chromium = _chromium()
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _missing("playwright is not installed (pip install -e '.[browser]' or pip install playwright; "
-                 "never `playwright install`)")
+def test_page_in_browser(chromium, tmp_path, avatars):
+    from playwright.sync_api import sync_playwright
+
     artifacts = Path(os.environ.get("SCAPEKIT_ARTIFACTS") or ROOT / "test-artifacts") / "html"
     artifacts.mkdir(parents=True, exist_ok=True)
     captions = [f"label {i}\nline two" for i in range(len(avatars))]

@@ -10,7 +10,7 @@ either is missing, except under ``CI=true``, where that fails): the file opened 
 ``file://`` with every non-file request aborted and recorded (none may happen, and no file
 but the page itself is read) draws a canvas that is not blank (> 0.5 % of its pixels differ
 from the viewer's background), and logs no console error beyond the one known pythreejs
-quirk (``test_browser.HARMLESS_CONSOLE_ERRORS``, once per DirectionalLight, i.e. per
+quirk (``_browser.HARMLESS_CONSOLE_ERRORS``, once per DirectionalLight, i.e. per
 viewer). Screenshots go to ``$SCAPEKIT_ARTIFACTS/viewer-html/`` (default
 ``test-artifacts/viewer-html/``, git-ignored) and their paths are printed.
 """
@@ -21,13 +21,12 @@ import json
 import os
 import re
 from html.parser import HTMLParser
-from io import BytesIO
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from test_browser import HARMLESS_CONSOLE_ERRORS, LAUNCH_ARGS, _chromium, _missing
+from _browser import HARMLESS_CONSOLE_ERRORS, LAUNCH_ARGS, _png, chromium  # noqa: F401 (fixture)
 
 pytest.importorskip("pythreejs")
 trimesh = pytest.importorskip("trimesh")
@@ -147,25 +146,15 @@ def test_several_views_and_bad_input(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["box.html", "two.html"]
 
 
-def _png(data: bytes) -> np.ndarray:
-    from PIL import Image
-
-    return np.asarray(Image.open(BytesIO(data)).convert("RGB"), dtype=np.int16)
-
-
 def _drawn_fraction(png: bytes) -> float:
     """Fraction of pixels that differ from the background colour by more than 8 levels."""
     background = np.array([int(BACKGROUND[i:i + 2], 16) for i in (1, 3, 5)], dtype=np.int16)
     return float(np.mean(np.abs(_png(png) - background).max(axis=-1) > 8))
 
 
-def test_export_renders_offline_in_chromium(tmp_path, capsys):
-    chromium = _chromium()
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        _missing("playwright is not installed (pip install -e '.[browser]'; "
-                 "never `playwright install`)")
+def test_export_renders_offline_in_chromium(chromium, tmp_path, capsys):
+    from playwright.sync_api import sync_playwright
+
     artifacts = Path(os.environ.get("SCAPEKIT_ARTIFACTS") or ROOT / "test-artifacts") / "viewer-html"
     artifacts.mkdir(parents=True, exist_ok=True)
     pages = {
