@@ -3,7 +3,8 @@ the console errors known to be harmless.
 
 Debian's Chromium (``apt-get install chromium``; ``.ci/run`` installs it) driven by Playwright
 (``pip install -e '.[browser]'``, never ``playwright install``). Outside CI a missing browser
-skips the test; with ``CI=true`` it fails, because the browser checks must run there.
+skips the test; with ``CI=true`` it fails, because the browser checks must run there (the rule
+is ``tests/_ci.py``'s, shared with the glTF-Validator tests).
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _ci import missing as _missing  # test_browser and test_docs import it from here too
 
-IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 LAUNCH_ARGS = [
     "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -32,12 +33,6 @@ HARMLESS_CONSOLE_ERRORS: dict[str, tuple[int, str]] = {
         "the viewer casts no shadows. Traced with Chrome's debugger paused on the exception "
         "(a bare MeshViewer shows it, once per DirectionalLight).")),
 }
-
-
-def _missing(what: str) -> None:
-    if IN_CI:
-        pytest.fail(f"{what} (CI=true: the browser test must run; .ci/run installs it)")
-    pytest.skip(what)
 
 
 def _chromium() -> str:

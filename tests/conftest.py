@@ -1,8 +1,10 @@
-"""Shared fixtures; strict numerics as the JAX ecosystem's own test suites use them."""
+"""Shared fixtures; strict numerics as the JAX ecosystem's own test suites use them; under
+``CI=true`` no test may skip."""
 
 import jax
 import numpy as np
 import pytest
+from _ci import IN_CI
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
@@ -32,3 +34,32 @@ def model(database, template):
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)
+
+
+# Under CI=true (.ci/run sets it) a skip is a failure, whatever raised it: a module-level
+# ``pytest.importorskip``, a ``skipif`` or a test's own ``pytest.skip``. CI installs everything
+# the suite needs, so a skip there means a check did not run while the summary looks green.
+# Tests that need an outside tool call ``_ci.missing`` for a clearer message; this is the
+# backstop for the rest. Expected failures (xfail) are left alone.
+
+
+def _ci_failure(report):
+    reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+    report.outcome = "failed"
+    report.longrepr = f"skipped under CI=true, where every test must run ({reason.removeprefix('Skipped: ')})"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if IN_CI and report.skipped and not hasattr(report, "wasxfail"):
+        _ci_failure(report)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    outcome = yield
+    report = outcome.get_result()
+    if IN_CI and report.skipped:
+        _ci_failure(report)

@@ -1,8 +1,10 @@
 """glTF export: round trips through pygltflib and the Khronos glTF-Validator.
 
-The validator runs in Node from ``tools/`` (``tools/package.json`` pins ``gltf-validator``);
-it is installed on demand with ``npm ci --prefix tools``, and the validator tests skip only
-when npm cannot reach its registry (or Node is not installed).
+The validator runs in Node from ``tools/`` (``tools/package.json`` pins ``gltf-validator``,
+``tools/package-lock.json`` locks it). ``.ci/run`` installs Node.js and npm (Debian's) and runs
+``npm ci --prefix tools``; elsewhere the tests run ``npm ci`` themselves when the validator is
+not installed. Without Node.js or npm, or when npm cannot install it, the validator tests skip
+outside CI and fail under ``CI=true`` (``tests/_ci.py``, the browser tests' rule).
 """
 
 import json
@@ -16,6 +18,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from _ci import missing as _missing
 from scapekit.errors import BadInputError
 from scapekit.export import read_glb_skin, write_glb
 
@@ -288,25 +291,42 @@ def test_animation_quaternions_are_normalized(tmp_path):
 # Khronos glTF-Validator
 
 
+def _pinned_validator():
+    """The gltf-validator version ``tools/package.json`` pins."""
+    return json.loads((TOOLS / "package.json").read_text())["dependencies"]["gltf-validator"]
+
+
+def _installed_validator():
+    """The gltf-validator version in ``tools/node_modules``, or None when it is not there."""
+    manifest = TOOLS / "node_modules" / "gltf-validator" / "package.json"
+    return json.loads(manifest.read_text())["version"] if manifest.is_file() else None
+
+
 def _ensure_validator():
-    if (TOOLS / "node_modules" / "gltf-validator").is_dir():
-        return
-    npm, node = shutil.which("npm"), shutil.which("node")
-    if npm is None or node is None:
-        pytest.skip("the glTF-Validator needs Node.js and npm, which are not installed")
-    command = [npm, "ci" if (TOOLS / "package-lock.json").exists() else "install",
-               "--prefix", str(TOOLS), "--no-audit", "--no-fund"]
+    """Node's path once the pinned validator is installed (by ``npm ci`` from the lock file
+    when it is not); skips outside CI and fails under ``CI=true`` when that cannot be done."""
+    node = shutil.which("node")
+    if node is None:
+        _missing("the glTF-Validator needs Node.js: node is not on PATH (apt-get install nodejs npm)")
+    if _installed_validator() == _pinned_validator():
+        return node
+    npm = shutil.which("npm")
+    if npm is None:
+        _missing("the glTF-Validator is not installed in tools/ and npm is not on PATH to install it "
+                 "(apt-get install npm; npm ci --prefix tools)")
+    command = [npm, "ci", "--prefix", str(TOOLS), "--no-audit", "--no-fund"]
     try:
         done = subprocess.run(command, capture_output=True, text=True, timeout=300)
     except subprocess.TimeoutExpired:
-        pytest.skip("npm could not reach its registry to install gltf-validator (timed out)")
+        _missing("npm ci --prefix tools timed out (could npm reach its registry?)")
     if done.returncode != 0:
         log = done.stdout + done.stderr
-        if any(code in log for code in NETWORK_ERRORS):
-            lines = [line for line in log.splitlines() if any(c in line for c in NETWORK_ERRORS)]
-            pytest.skip(f"npm could not reach its registry to install gltf-validator "
-                        f"({lines[0].strip()})")
+        lines = [line for line in log.splitlines() if any(c in line for c in NETWORK_ERRORS)]
+        if lines:
+            _missing(f"npm could not reach its registry to install gltf-validator ({lines[0].strip()})")
         raise RuntimeError(f"{' '.join(command)} failed:\n{log}")
+    assert _installed_validator() == _pinned_validator(), "npm ci did not install the pinned validator"
+    return node
 
 
 def _break_weights(path):
@@ -328,7 +348,7 @@ def _break_weights(path):
 @pytest.fixture(scope="module")
 def validator_reports(avatar, tmp_path_factory):
     """Khronos validator reports for a textured, a vertex-coloured and an animated avatar."""
-    _ensure_validator()
+    node = _ensure_validator()
     folder = tmp_path_factory.mktemp("validate")
     mesh = _mesh(avatar)
     rng = np.random.default_rng(0)
@@ -346,10 +366,12 @@ def validator_reports(avatar, tmp_path_factory):
         }
     files["two_roots"] = write_glb(folder / "two_roots.glb", **_toy(parents=[-1, -1]))
     files["broken"] = _break_weights(write_glb(folder / "broken.glb", **_toy()))
-    done = subprocess.run(["node", str(TOOLS / "gltf_validate.mjs"), *map(str, files.values())],
+    done = subprocess.run([node, str(TOOLS / "gltf_validate.mjs"), *map(str, files.values())],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode in (0, 1), done.stderr
-    return dict(zip(files, json.loads(done.stdout)))
+    reports = dict(zip(files, json.loads(done.stdout), strict=True))
+    assert {r["validatorVersion"] for r in reports.values()} == {_pinned_validator()}
+    return reports
 
 
 @pytest.mark.parametrize("case", ["textured", "vertex_coloured", "animated"])
