@@ -5,7 +5,6 @@ are the template, its subdivisions (same surface, 4× the vertices), noisy copie
 with the defects real scans have.
 """
 
-import os
 import time
 
 import numpy as np
@@ -304,13 +303,3 @@ def test_harmonic_weights_reject_bad_input(rig):
     with pytest.raises(BadInputError, match="scan_faces"):
         harmonic_weights(V, F + len(V), V, F, W)
 
-
-@pytest.mark.skipif(not os.environ.get("SCAPEKIT_BENCH"), reason="set SCAPEKIT_BENCH=1 to time")
-def test_timing_200k(rig):
-    V, F, W = rig["V"], rig["F"], rig["W"]
-    Vs, Fs, _ = _subdivide(V, F, W, times=2)
-    for which in ("cholespy", "splu"):
-        t0 = time.perf_counter()
-        r = harmonic_weights(Vs, Fs, V, F, W, factorization=which).report
-        print(f"\n{len(Vs)} vertices, {which}: {time.perf_counter() - t0:.2f} s "
-              f"(factor {r['factor_seconds']:.2f} s, factor + solve {r['solve_seconds']:.2f} s)")
