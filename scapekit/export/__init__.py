@@ -4,8 +4,8 @@
 character; :func:`read_glb_skin` reads its mesh, skeleton and skin back for checking.
 """
 
-from ._gltf import read_glb_skin as read_glb_skin
-from ._gltf import write_glb as write_glb
+from .gltf import read_glb_skin as read_glb_skin
+from .gltf import write_glb as write_glb
 from .animation import pose_clip, walk_cycle, walk_cycle_for_rig  # noqa: F401 (re-exports)
 from ._avatar import AvatarParts as AvatarParts
 from ._avatar import write_avatar as write_avatar

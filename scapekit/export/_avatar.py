@@ -58,7 +58,7 @@ def _animations(parts: AvatarParts, joints):
 def write_avatar(path, parts: AvatarParts, vertices, joints, *, name="scapekit avatar"):
     """Write one avatar GLB: the scan's topology, UVs and texture at ``vertices``, its skeleton
     at ``joints`` (model frame, metres), skinned with the rig's weights, walking."""
-    from ._gltf import write_glb
+    from .gltf import write_glb
 
     animations = _animations(parts, np.asarray(joints, dtype=np.float64))
     vertices = np.asarray(vertices, dtype=np.float64) - parts.shift
@@ -71,7 +71,7 @@ def write_avatar(path, parts: AvatarParts, vertices, joints, *, name="scapekit a
 
 def write_fit(path, fit, model):
     """Write the fitted model M' as a skinned GLB: metres, Y up, in the scan's own placement."""
-    from ._gltf import write_glb
+    from .gltf import write_glb
 
     _, _, bone_world = fit.posed_bones(model)
     shift = np.asarray(fit.scan_frame["translation"])  # undo only the loader's translation
