@@ -27,7 +27,7 @@ import numpy as np
 
 from .errors import BadInputError
 
-__all__ = ["as_points", "as_point_batch", "as_faces", "as_mesh", "as_parents", "as_array",
+__all__ = ["as_points", "as_point_batch", "as_point_stack", "as_faces", "as_mesh", "as_parents", "as_array",
            "as_weights", "as_colors", "as_rotations", "as_choice", "as_positive"]
 
 
@@ -45,8 +45,10 @@ def _asarray(value: Any, name: str, expected: str) -> np.ndarray:
 def _finite(arr: np.ndarray, name: str, what: str = "coordinates") -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         rows = ~np.isfinite(arr.reshape(len(arr), -1)).all(axis=1) if arr.ndim > 1 else ~np.isfinite(arr)
-        raise BadInputError(f"{name} contain NaN or infinite {what} ({int(rows.sum())} row(s), "
-                            f"first row {int(np.flatnonzero(rows)[0])})")
+        count = int(rows.sum())
+        more = f"; {count} rows in all" if count > 1 else ""
+        raise BadInputError(f"{name} contain non-finite {what} (NaN or infinity in row "
+                            f"{int(np.flatnonzero(rows)[0])}{more})")
     return arr
 
 
@@ -88,6 +90,24 @@ def as_point_batch(value: Any, name: str, n: int) -> np.ndarray:
         raise BadInputError(f"{name} should be an (n_bodies, {n}, 3) float array, got shape "
                             f"{_shape(arr.shape)} and dtype {arr.dtype}")
     return _finite(np.ascontiguousarray(arr, dtype=np.float64), name)
+
+
+def as_point_stack(value: Any, name: str = "vertices", *, n: int | None = None) -> np.ndarray:
+    """``value`` as a finite ``(..., n, 3)`` float array: one mesh's points or a stack of them.
+
+    Unlike :func:`as_points` the float dtype is kept (a float32 stack stays float32: the model
+    build measures batches of bodies in float32); integers become float64. No copy is made of
+    an array that already fits.
+    """
+    expected = f"an (..., {'n_verts' if n is None else n}, 3) float array"
+    arr = _asarray(value, name, expected)
+    if arr.dtype.kind not in "iuf" or arr.ndim < 2 or arr.shape[-1] != 3 \
+            or (n is not None and arr.shape[-2] != n):
+        raise BadInputError(f"{name} should be {expected}, got shape {_shape(arr.shape)} and "
+                            f"dtype {arr.dtype}")
+    if arr.dtype.kind != "f":
+        arr = arr.astype(np.float64)
+    return _finite(arr.reshape(-1, 3), name).reshape(arr.shape)
 
 
 def _integers(arr: np.ndarray, name: str, expected: str) -> np.ndarray:
@@ -178,12 +198,26 @@ def as_array(value: Any, name: str, axes: tuple, sizes: dict | None = None, *,
     return _finite(arr, name, "values") if finite else arr
 
 
-def as_weights(value: Any, n_verts: int, name: str = "weights") -> np.ndarray:
-    """Skin weights as a finite dense ``(n_verts, n_joints)`` float64 array (sparse accepted)."""
+def as_weights(value: Any, n_verts: int, name: str = "weights", *, n_joints: int | None = None,
+               keep_sparse: bool = False):
+    """Skin weights as a finite dense ``(n_verts, n_joints)`` float64 array (sparse accepted).
+
+    ``keep_sparse=True`` returns a sparse matrix as it is, once its shape and stored values are
+    checked (linear blend skinning multiplies by it without densifying).
+    """
     import scipy.sparse as sp
 
-    dense = value.toarray() if sp.issparse(value) else value
-    return as_array(dense, name, (n_verts, "n_joints"))
+    axes = (n_verts, "n_joints" if n_joints is None else n_joints)
+    if sp.issparse(value):
+        if not keep_sparse:
+            return as_array(value.toarray(), name, axes)
+        if value.ndim != 2 or value.shape[0] != n_verts or n_joints is not None and value.shape[1] != n_joints:
+            raise BadInputError(f"{name} should be an {_shape(axes)} float array, got a sparse "
+                                f"matrix of shape {_shape(value.shape)}")
+        if not np.all(np.isfinite(value.data)):
+            raise BadInputError(f"{name} contain non-finite values (NaN or infinity)")
+        return value
+    return as_array(value, name, axes)
 
 
 def as_colors(value: Any, n_verts: int, name: str = "colors") -> np.ndarray:

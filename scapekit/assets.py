@@ -127,6 +127,15 @@ class Skeleton:
         """Bone tails of a body given by its ``(n_points, 3)`` point set."""
         return self.tail_regressor @ points
 
+    def rest_frames(self, points: np.ndarray) -> np.ndarray:
+        """The bones' rest orientations on a body given by its ``(n_points, 3)`` point set.
+
+        :func:`bone_frame` of this body's heads, tails and the rig's rolls: ``(n_joints, 3,
+        3)`` rotations whose columns are each bone's local X, Y (head to tail), Z axes in the
+        model frame. ``skeleton.rest_frames(template.points)`` is the template's bind pose.
+        """
+        return bone_frame(self.heads(points), self.tails(points), self.roll)
+
 
 @dataclass(frozen=True)
 class MorphTargets:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .triangles import triangle_frames
+from .._checks import as_faces, as_point_stack, as_points
+from .triangle_frames import _triangle_frames
 
 __all__ = ["deformation_gradients"]
 
@@ -34,8 +35,11 @@ def deformation_gradients(rest, deformed, faces):
     >>> import numpy as np
     >>> v = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0]]); f = np.array([[0, 1, 2]])
     >>> S = deformation_gradients(v, 2.0 * v, f)
-    >>> bool(np.allclose(S[0], np.diag([2.0, 2.0, np.sqrt(2.0)])))  # normal scales by sqrt
+    >>> bool(np.allclose(S[0], 2.0 * np.eye(3)))  # the frame's scaled normal grows like the edges
     True
     """
-    inverse = np.linalg.inv(triangle_frames(rest, faces))
-    return triangle_frames(deformed, faces) @ inverse
+    rest = as_points(rest, "rest", axis="n_verts")
+    deformed = as_point_stack(deformed, "deformed", n=len(rest))
+    faces = as_faces(faces, len(rest))
+    inverse = np.linalg.inv(_triangle_frames(rest, faces))
+    return _triangle_frames(deformed, faces) @ inverse

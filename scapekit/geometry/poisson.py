@@ -6,8 +6,10 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .operators import gradient_operator
-from .triangles import triangle_areas, triangle_frames
+from .._checks import as_array, as_mesh
+from .gradient_operator import _gradient_operator
+from .triangle_areas import _triangle_areas
+from .triangle_frames import _triangle_frames
 
 __all__ = ["PoissonReconstruction"]
 
@@ -37,16 +39,15 @@ class PoissonReconstruction:
     """
 
     def __init__(self, rest_vertices, faces):
-        self.faces = np.asarray(faces)
-        self.rest_vertices = np.asarray(rest_vertices, dtype=np.float64)
+        self.rest_vertices, self.faces = as_mesh(rest_vertices, faces, names=("rest_vertices", "faces"))
         self.n_verts = len(self.rest_vertices)
-        self.area = triangle_areas(self.rest_vertices, self.faces)
-        G = gradient_operator(self.rest_vertices, self.faces)
+        self.area = _triangle_areas(self.rest_vertices, self.faces)
+        G = _gradient_operator(self.rest_vertices, self.faces)
         self._GtM = (G.T @ sp.diags(np.repeat(self.area, 3))).tocsr()
         L = (self._GtM @ G).tocsc()
         # Pin vertex 0 (removes the constant null space), then re-centre afterwards.
         self._solve = spla.factorized(L[1:, 1:].tocsc())
-        frames = triangle_frames(self.rest_vertices, self.faces)
+        frames = _triangle_frames(self.rest_vertices, self.faces)
         # Π_k = E_k E_k⁺ with E_k the two rest edges: the projector onto triangle k's plane.
         E = frames[:, :, :2]
         self._projector = E @ np.linalg.pinv(E)
@@ -56,7 +57,7 @@ class PoissonReconstruction:
 
     def centroid(self, vertices):
         """Area-weighted centroid (rest-mesh vertex areas) of a mesh in this topology."""
-        return self._mass @ vertices
+        return self._mass @ as_array(vertices, "vertices", (self.n_verts, 3))
 
     def solve(self, gradients, centroid=None):
         """Vertices from deformation gradients.
@@ -72,14 +73,17 @@ class PoissonReconstruction:
         -------
         (n_verts, 3) float array
         """
-        target = np.asarray(gradients) @ self._projector          # (n_faces, 3 coords, 3 dirs)
+        gradients = as_array(gradients, "gradients", (len(self.faces), 3, 3))
+        if centroid is not None:
+            centroid = as_array(centroid, "centroid", (3,))
+        target = gradients @ self._projector          # (n_faces, 3 coords, 3 dirs)
         # g stacks, for coordinate c, the rows target[k, c, :] (face-major, xyz component).
         g = np.ascontiguousarray(target.transpose(0, 2, 1)).reshape(-1, 3)
         rhs = self._GtM @ g
         out = np.zeros((self.n_verts, 3))
         for c in range(3):
             out[1:, c] = self._solve(rhs[1:, c])
-        out -= self.centroid(out)
+        out -= self._mass @ out
         if centroid is not None:
             out += centroid
         return out

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._checks import as_array, as_points, as_weights
+
 __all__ = ["linear_blend_skinning"]
 
 
@@ -33,6 +35,16 @@ def linear_blend_skinning(vertices, weights, rotations, translations):
     >>> bool(np.allclose(linear_blend_skinning(v, w, R, t), v @ R[0].T + t[0]))
     True
     """
+    vertices = as_points(vertices, "vertices", axis="n_verts")
+    sizes = {}
+    rotations = as_array(rotations, "rotations", ("n_joints", 3, 3), sizes)
+    translations = as_array(translations, "translations", ("n_joints", 3), sizes)
+    weights = as_weights(weights, len(vertices), n_joints=sizes["n_joints"], keep_sparse=True)
+    return _linear_blend_skinning(vertices, weights, rotations, translations)
+
+
+def _linear_blend_skinning(vertices, weights, rotations, translations):
+    """:func:`linear_blend_skinning` without the input check."""
     transforms = np.concatenate([rotations, translations[:, :, None]], axis=2).reshape(len(rotations), 12)
     blended = np.asarray(weights @ transforms).reshape(-1, 3, 4)
     return np.einsum("vij,vj->vi", blended[:, :, :3], vertices) + blended[:, :, 3]

@@ -1,37 +1,61 @@
-"""Sparse symmetric positive-definite systems on meshes: the shared factorisation and the
-triangles a Laplacian can use.
+"""The sparse symmetric positive-definite factorisation meshes share.
 
 Harmonic skin weights, bone heat and deformation transfer all factor one Laplacian-like matrix
 per scan and solve it for many right-hand sides; they share this one factorisation
-(CHOLMOD through cholespy, measured fastest at 100K–200K vertices; SuperLU as the fallback) and
-this one rule for which triangles are usable.
+(CHOLMOD through cholespy, measured fastest at 100K–200K vertices; SuperLU as the fallback),
+and one rule for which triangles such a matrix can use
+(:func:`scapekit.geometry.usable_faces`).
 """
 
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
-__all__ = ["spd_solver", "usable_faces", "DEGENERATE_QUALITY", "MASS_REGULARIZATION"]
+from .._checks import as_choice
+from ..errors import BadInputError
+# usable_faces used to live here; bone heat imports it from here until it moves to
+# scapekit.geometry.usable_faces (issue 12).
+from .usable_faces import DEGENERATE_QUALITY, usable_faces  # noqa: F401
 
-#: a triangle counts as degenerate when 2·area / (longest edge)² is below this (its smallest
-#: angle is then below ~1e-10 rad, where cotangents stop meaning anything).
-DEGENERATE_QUALITY = 1e-10
+__all__ = ["spd_solver", "MASS_REGULARIZATION"]
 
-#: multiple of the (scaled) mass matrix added to the Laplacian; see the module docstring.
+#: multiple of the (scaled) mass matrix added to the Laplacian before it is factorised, so a
+#: mesh in several pieces (or with vertices no triangle touches) is still positive definite.
 MASS_REGULARIZATION = 1e-8
 
 
-def usable_faces(vertices, faces):
-    """Mask of triangles with distinct corners and non-negligible area."""
-    a, b, c = (vertices[faces[:, k]] for k in range(3))
-    double_area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    longest = np.max(np.stack([np.einsum("ij,ij->i", e, e) for e in (b - a, c - b, a - c)]), axis=0)
-    distinct = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 2] != faces[:, 0])
-    return distinct & (double_area > DEGENERATE_QUALITY * longest) & (longest > 0)
-
-
 def spd_solver(A, which="auto"):
-    """``(solve, used)``: a solve function for the SPD matrix A (CSC), by cholespy or SuperLU."""
+    """A solve function for a sparse symmetric positive-definite matrix, factorised once.
+
+    Parameters
+    ----------
+    A : (n, n) sparse matrix
+        Symmetric positive definite (CSC is used as given; other formats are converted).
+    which : {"auto", "cholespy", "splu"}
+        ``"auto"``: CHOLMOD through cholespy when it is installed and accepts the matrix,
+        else SuperLU. ``"cholespy"`` raises where ``"auto"`` would fall back.
+
+    Returns
+    -------
+    solve : callable
+        ``solve(b)`` for ``b`` of shape ``(n,)`` or ``(n, k)``.
+    used : str
+        ``"cholespy"`` or ``"splu"``.
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.sparse as sp
+    >>> solve, used = spd_solver(sp.diags([2.0, 4.0]).tocsc())
+    >>> solve(np.array([1.0, 1.0])).round(12).tolist()
+    [0.5, 0.25]
+    """
+    as_choice(which, ("auto", "cholespy", "splu"), "factorization")
+    if not sp.issparse(A) or A.ndim != 2 or A.shape[0] != A.shape[1]:
+        raise BadInputError(f"A should be a square sparse matrix, got {type(A).__name__} of shape "
+                            f"{getattr(A, 'shape', None)}")
+    if A.format != "csc":
+        A = A.tocsc()
     if which in ("auto", "cholespy"):
         try:
             from cholespy import CholeskySolverD, MatrixType

@@ -49,14 +49,16 @@ from typing import Any
 
 import numpy as np
 
+from .._units import UNIT_SCALES, UP_ROTATIONS
 from ..errors import BadInputError
+from ..geometry.triangle_normals import _cross_products
+from ..geometry.usable_faces import _usable_faces
+from ..geometry.vertex_normals import _vertex_normals
 
 __all__ = ["Scan", "ScanFrame", "load_scan", "SUPPORTED_SUFFIXES", "UNIT_SCALES"]
 
 SUPPORTED_SUFFIXES = {".obj": "obj", ".ply": "ply", ".stl": "stl", ".off": "off",
                       ".glb": "glb", ".gltf": "gltf"}
-# Metres per unit, in the order the detector tries them.
-UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "dm": 0.1, "in": 0.0254, "km": 1000.0}
 HUMAN_HEIGHT_M = (1.0, 2.3)
 MIN_FACES = 100  # below this a mesh cannot be a body scan (the template has 26,756)
 MIN_POINTS = 100
@@ -67,18 +69,6 @@ _X_DOMINANCE = 1.3  # X is the long axis only when this much longer than Y and Z
 _DUST_SHARE = 0.01  # a loose piece with less than this share of the surface is scanner dust
 _FIGURE_SHARE = 0.2  # pieces with more than this share, apart and as long as the scan, are figures
 _FLIPPED = -0.2  # normalised outwardness below this: the mesh is wound inside out
-
-# Rotations taking each file axis onto the model's +Y (proper rotations, exact entries):
-# about X for ±Y and ±Z (so Z up, front -Y, as in Blender, lands facing +Z), about Z for ±X.
-_UP_ROTATIONS = {
-    "y": np.eye(3),
-    "-y": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),
-    "z": np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]]),
-    "-z": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),
-    "x": np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]),
-    "-x": np.array([[0.0, 1, 0], [-1, 0, 0], [0, 0, 1]]),
-}
-
 
 @dataclass(frozen=True, eq=False)
 class ScanFrame:
@@ -266,7 +256,7 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     """
     path = Path(path)
     units = _check_choice(units, UNIT_SCALES, "units")
-    up = _check_choice(None if up is None else str(up).lower().lstrip("+"), _UP_ROTATIONS, "up")
+    up = _check_choice(None if up is None else str(up).lower().lstrip("+"), UP_ROTATIONS, "up")
     if isinstance(max_faces, bool) or not isinstance(max_faces, (int, np.integer)) or max_faces < 1:
         raise BadInputError(f"max_faces must be a positive whole number, got {max_faces!r}")
 
@@ -304,7 +294,7 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
             warnings.append(f"{path}: the scan is in kilometres ({extents[axis]:.4g} km tall), an "
                             "unusual unit; scaled to metres (pass units= if that is wrong)")
 
-    scale, rotation = UNIT_SCALES[units], _UP_ROTATIONS[up]
+    scale, rotation = UNIT_SCALES[units], UP_ROTATIONS[up]
     rotated = scale * (points @ rotation.T)
     centre = weights @ rotated / weights.sum()
     translation = np.array([-centre[0], -rotated[:, 1].min(), -centre[2]])
@@ -312,7 +302,7 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     vertices = rotated + translation
     # a proper rotation and a positive scale turn file-frame face normals into model-frame ones
     normals = (np.zeros_like(vertices) if is_point_cloud
-               else _shared_normals(welded, surface, cross @ rotation.T))
+               else _shared_normals(points, welded, surface, rotation))
     if _outwardness(points, surface, cross, weights) < _FLIPPED:
         normals = -normals
         warnings.append(f"{path}: the triangles are wound inside out (normals point into the body); "
@@ -529,12 +519,6 @@ def _check_geometry(path, points, faces, is_point_cloud, max_faces):
         raise BadInputError(f"{path}: all {len(points)} vertices are at one point; not a body scan")
 
 
-def _face_cross(points, faces):
-    """(n_scan_faces, 3) edge cross products: normal directions, twice the areas as lengths."""
-    v0, v1, v2 = (points[faces[:, k]] for k in range(3))
-    return np.cross(v1 - v0, v2 - v0)
-
-
 def _vertex_areas(points, faces, cross):
     """Surface weight of each vertex: a third of its triangles' areas (1 per point for clouds)."""
     if len(faces):
@@ -599,23 +583,23 @@ def _weld(points):
     return inverse.ravel(), len(first)
 
 
-def _shared_normals(welded, faces, cross):
-    """Unit area-weighted vertex normals, summed over vertices at bit-identical positions.
+def _shared_normals(points, welded, faces, rotation):
+    """Unit area-weighted vertex normals in the model frame, one per set of vertices at
+    bit-identical positions (``welded`` is :func:`_weld`'s): the normals of the welded mesh.
 
-    ``welded`` is :func:`_weld`'s; ``cross`` holds each face's edge cross product (twice its
-    area along its normal), so summing it weights faces by area.
+    The positions are only turned (``rotation`` has exact 0/±1 entries), not scaled, so the
+    face cross products are the file frame's, turned: normals do not depend on the unit.
     """
     inverse, n_unique = welded
-    corner = inverse[faces.ravel()]
-    summed = np.stack([np.bincount(corner, weights=np.repeat(cross[:, k], 3), minlength=n_unique)
-                       for k in range(3)], axis=1)[inverse]
-    length = np.linalg.norm(summed, axis=1, keepdims=True)
-    return np.divide(summed, length, out=np.zeros_like(summed), where=length > 0)
+    unique = np.empty((n_unique, 3))
+    unique[inverse] = points
+    # the loader checked points and faces already: the unchecked kernel
+    return _vertex_normals(unique @ rotation.T, inverse[faces])[inverse]
 
 
 def _surface(path, points, faces, welded, warn_duplicates):
     """``(faces, cross, warnings)``: the triangles that make the surface, their edge cross
-    products (:func:`_face_cross`), and one warning per defect worked around.
+    products (``(v1 - v0) x (v2 - v0)``), and one warning per defect worked around.
 
     Zero-area triangles and repeats (the same three welded corners, in either winding) are
     left out of the returned faces (which normals and area weights use); duplicate
@@ -633,12 +617,10 @@ def _surface(path, points, faces, welded, warn_duplicates):
     if not len(faces):
         return faces, np.zeros((0, 3)), warnings
     corners = inverse[faces]
-    cross = _face_cross(points, faces)
-    longest = np.max([np.einsum("ij,ij->i", d, d) for d in  # squared edge lengths
-                      (points[faces[:, k]] - points[faces[:, k - 1]] for k in range(3))], axis=0)
-    # 2·area / longest² below 1e-10 (as the rig's harmonic weights judge it): no area
-    flat = np.linalg.norm(cross, axis=1) <= 1e-10 * longest
-    flat |= (corners[:, 0] == corners[:, 1]) | (corners[:, 1] == corners[:, 2]) | (corners[:, 2] == corners[:, 0])
+    cross = _cross_products(points, faces)
+    # the rig's rule (scapekit.geometry.usable_faces): no area, or two corners at one position
+    # (then their edge is exactly zero, so the area test catches welded repeats too)
+    flat = ~_usable_faces(points, faces, cross)
     if flat.any():
         warnings.append(f"{path}: {int(flat.sum()):,} triangles have zero area (a repeated corner or "
                         "three points in a line); they are ignored")
