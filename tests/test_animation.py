@@ -16,8 +16,9 @@ from scipy.spatial.transform import Rotation
 from scapekit.assets import bone_frame, euler_xyz_matrix
 from scapekit.errors import BadInputError
 from scapekit.export import pose_clip, walk_cycle, walk_cycle_for_rig, write_glb
-from scapekit.export.animation import (BONE_MAPS, HIPS, _auto_clamped_handles, _channels,
-                                       _evaluate_curve, _periodic_curve, sample_walk_cycle)
+from scapekit.export.animation import BONE_MAPS, HIPS, sample_walk_cycle
+from scapekit.export.animation.fcurves import (_auto_clamped_handles, _channels, _evaluate_curve,
+                                               _periodic_curve)
 from scapekit.geometry import linear_blend_skinning
 
 SKELETONS = ("game_engine", "mixamo")
