@@ -296,7 +296,7 @@ def _bad_inputs():
             r"faces should be an \(n_faces, 3\) integer array, got shape",
         ),
         (
-            (vertices, faces.astype(float), points),
+            (vertices, faces + 0.5, points),
             r"faces should be an \(n_faces, 3\) integer array, got dtype float64",
         ),
         (
@@ -306,15 +306,17 @@ def _bad_inputs():
         ((vertices, faces, points[0]), r"points.reshape\(1, 3\)"),
         (
             (vertices.astype(str), faces, points),
-            r"vertices should be an \(n_verts, 3\) float array, got dtype",
+            r"vertices should be an \(n_verts, 3\) float array, got shape \(\d+, 3\) and dtype <U",
         ),
         (
             (vertices, past_end, points),
-            rf"faces index past the vertex array \(max index {n + 22}, {n} vertices\)",
+            rf"faces index vertices outside 0\.\.{n - 1} \(min 0, max {n + 22}\)",
         ),
-        ((vertices, negative, points), r"faces contain a negative index \(-1\)"),
-        ((nan_vertices, faces, points), r"vertices contain non-finite coordinates \(row 4\)"),
-        ((vertices, faces, inf_points), r"points contain non-finite coordinates \(row 1\)"),
+        ((vertices, negative, points), rf"faces index vertices outside 0\.\.{n - 1} \(min -1, "),
+        ((nan_vertices, faces, points),
+         r"vertices contain non-finite coordinates \(NaN or infinity in row 4\)"),
+        ((vertices, faces, inf_points),
+         r"points contain non-finite coordinates \(NaN or infinity in row 1\)"),
         ((vertices, faces[:0], points), r"faces is empty"),
         (([[0.0, 0.0, 0.0], [1.0, 0.0]], faces, points), r"could not make an array of it"),
     ]
