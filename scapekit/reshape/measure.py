@@ -40,6 +40,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError
 
+from .._checks import as_choice, as_faces, as_point_batch, as_points
 from ..errors import BadInputError
 
 __all__ = ["ATTRIBUTES", "MEASUREMENTS", "Landmarks", "template_landmarks", "landmarks_on_scan",
@@ -55,6 +56,7 @@ MEASUREMENTS = ATTRIBUTES + ("chest_circumference", "waist_circumference", "hip_
                              "volume")
 
 CM = 100.0  # centimetres per metre
+_ROWS = "the landmarks' vertex count"  # what fixes the vertex count, for input-check messages
 
 _SIDES = ("l", "r")
 
@@ -134,7 +136,7 @@ class Landmarks:
 
     def positions(self, vertices: np.ndarray) -> np.ndarray:
         """Landmark positions ``matrix @ vertices``, (n_landmarks, 3), in the vertices' units."""
-        return self.matrix @ _vertices(vertices, self.n_verts)
+        return self.matrix @ as_points(vertices, "vertices", n=self.n_verts, rows=_ROWS)
 
     def transfer(self, correspondence) -> "Landmarks":
         """The same landmarks on another mesh, given how its points interpolate this one's.
@@ -363,9 +365,9 @@ def landmarks_on_scan(landmarks: Landmarks, model_vertices, scan_vertices, scan_
     """
     from ..rig import closest_triangle_barycentrics
 
-    model_vertices = _vertices(model_vertices, landmarks.n_verts, "model_vertices")
-    scan_vertices = _vertices(scan_vertices, None, "scan_vertices")
-    scan_faces = _faces(scan_faces, len(scan_vertices), "scan_faces")
+    model_vertices = as_points(model_vertices, "model_vertices", n=landmarks.n_verts, rows=_ROWS)
+    scan_vertices = as_points(scan_vertices, "scan_vertices", axis="n_scan_verts")
+    scan_faces = as_faces(scan_faces, len(scan_vertices), "scan_faces")
     used = np.unique(landmarks.matrix.indices)
     face, bary, _ = closest_triangle_barycentrics(model_vertices[used], scan_vertices, scan_faces)
     correspondence = sp.csr_matrix(
@@ -433,8 +435,8 @@ def measure_attributes(vertices_batch, landmarks: Landmarks | None = None, *, up
         Centimetres, columns in the order of :data:`ATTRIBUTES`.
     """
     landmarks = template_landmarks() if landmarks is None else landmarks
-    V = _vertex_batch(vertices_batch, landmarks.n_verts)
-    up = _up(up)
+    V = as_point_batch(vertices_batch, "vertices_batch", landmarks.n_verts)
+    up = int(as_choice(up, (0, 1, 2), "up"))  # the vertical axis
     n_bodies, n_verts, _ = V.shape
     flat = np.ascontiguousarray(V.transpose(1, 0, 2)).reshape(n_verts, n_bodies * 3)
     P = (landmarks.matrix @ flat).reshape(-1, n_bodies, 3).transpose(1, 0, 2)
@@ -460,8 +462,8 @@ def attribute_jacobian(vertices, landmarks: Landmarks | None = None, *, up: int 
         cm per metre; columns point-major (x0, y0, z0, x1, ...), as ``vertices.ravel()``.
     """
     landmarks = template_landmarks() if landmarks is None else landmarks
-    V = _vertices(vertices, landmarks.n_verts)
-    up = _up(up)
+    V = as_points(vertices, "vertices", n=landmarks.n_verts, rows=_ROWS)
+    up = int(as_choice(up, (0, 1, 2), "up"))  # the vertical axis
     _, grads = _attribute_gradients((landmarks.matrix @ V)[None], landmarks, up)
     LT = landmarks.matrix.T.tocsr()
     return np.stack([(LT @ g).ravel() for g in grads[0]])
@@ -504,14 +506,14 @@ def measure(vertices, landmarks: Landmarks | None = None, faces=None, *, up: int
     centroid), still translation invariant.
     """
     landmarks = template_landmarks() if landmarks is None else landmarks
-    V = _vertices(vertices, landmarks.n_verts)
-    up = _up(up)
+    V = as_points(vertices, "vertices", n=landmarks.n_verts, rows=_ROWS)
+    up = int(as_choice(up, (0, 1, 2), "up"))  # the vertical axis
     P = landmarks.matrix @ V
     values = _attribute_gradients(P[None], landmarks, up)[0][0]
     out = {name: float(v) for name, v in zip(ATTRIBUTES, values)}
     if faces is None:
         return out
-    F = _faces(faces, len(V))
+    F = as_faces(faces, len(V))
 
     def at(name):
         return P[landmarks.index(name)]
@@ -580,51 +582,3 @@ def _girth(V, F, height, probes, up):
                              for loop in hulls])
         kept = [hulls[nearest]]
     return float(ConvexHull(np.concatenate(kept)).area)  # in 2-D, "area" is the perimeter
-
-
-# --------------------------------------------------------------------------------------
-# Input checks
-
-
-def _vertices(array, n_verts, name="vertices"):
-    arr = np.asarray(array)
-    axis = "n_verts" if n_verts is None else str(n_verts)
-    if arr.dtype.kind not in "iuf" or arr.ndim != 2 or arr.shape[1] != 3:
-        raise BadInputError(f"{name} should be an ({axis}, 3) float array, got shape "
-                            f"{arr.shape} and dtype {arr.dtype}")
-    if n_verts is not None and len(arr) != n_verts:
-        raise BadInputError(f"{name} should have {n_verts} rows (the landmarks' vertex count), "
-                            f"got {len(arr)}")
-    arr = np.asarray(arr, dtype=np.float64)
-    if not np.all(np.isfinite(arr)):
-        raise BadInputError(f"{name} contain non-finite coordinates")
-    return arr
-
-
-def _vertex_batch(array, n_verts):
-    arr = np.asarray(array)
-    if arr.ndim == 2:
-        arr = arr[None]
-    if arr.dtype.kind not in "iuf" or arr.ndim != 3 or arr.shape[1:] != (n_verts, 3):
-        raise BadInputError(f"vertices_batch should be an (n_bodies, {n_verts}, 3) float array, "
-                            f"got shape {arr.shape} and dtype {arr.dtype}")
-    arr = np.asarray(arr, dtype=np.float64)
-    if not np.all(np.isfinite(arr)):
-        raise BadInputError("vertices_batch contain non-finite coordinates")
-    return arr
-
-
-def _faces(array, n_verts, name="faces"):
-    arr = np.asarray(array)
-    if arr.dtype.kind not in "iu" or arr.ndim != 2 or arr.shape[1] != 3:
-        raise BadInputError(f"{name} should be an (n_faces, 3) int array, got shape "
-                            f"{arr.shape} and dtype {arr.dtype}")
-    if arr.size and (arr.min() < 0 or arr.max() >= n_verts):
-        raise BadInputError(f"{name} index vertices outside 0..{n_verts - 1}")
-    return arr.astype(np.int64)
-
-
-def _up(up):
-    if up not in (0, 1, 2):
-        raise BadInputError(f"up should be the vertical axis 0, 1 or 2, got {up!r}")
-    return int(up)
