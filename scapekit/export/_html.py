@@ -145,6 +145,13 @@ def write_player_html(path, avatars, *, title="scapekit avatars", captions=None,
     """
     if not isinstance(title, str):
         raise BadInputError(f"title should be a string, got {type(title).__name__}")
+    entries = _avatar_entries(avatars)
+    captions = _captions(captions, len(entries))
+    return atomic_write_bytes(path, _page(title, entries, captions, in_place).encode("utf-8"))
+
+
+def _avatar_entries(avatars) -> list[tuple[str, bytes]]:
+    """``(label, GLB bytes)`` per avatar, each GLB checked complete."""
     try:
         avatars = list(avatars)
     except TypeError:
@@ -157,17 +164,25 @@ def write_player_html(path, avatars, *, title="scapekit avatars", captions=None,
             raise BadInputError(f"avatar {i} should be a (label, glb) pair with a string label, "
                                 f"got {item!r:.80}")
         entries.append((item[0], _glb_bytes(i, item[0], item[1])))
-    if captions is None:
-        captions = [""] * len(entries)
-    else:
-        captions = list(captions)
-        if len(captions) != len(entries):
-            raise BadInputError(f"captions should have one entry per avatar ({len(entries)}), "
-                                f"got {len(captions)}")
-        if not all(c is None or isinstance(c, str) for c in captions):
-            raise BadInputError("captions should be strings (or None)")
-        captions = [c or "" for c in captions]
+    return entries
 
+
+def _captions(captions, n_avatars: int) -> list[str]:
+    """One caption string per avatar ("" where none)."""
+    if captions is None:
+        return [""] * n_avatars
+    captions = list(captions)
+    if len(captions) != n_avatars:
+        raise BadInputError(f"captions should have one entry per avatar ({n_avatars}), "
+                            f"got {len(captions)}")
+    if not all(c is None or isinstance(c, str) for c in captions):
+        raise BadInputError("captions should be strings (or None)")
+    return [c or "" for c in captions]
+
+
+def _page(title: str, entries, captions, in_place) -> str:
+    """The page's text: the import map of the vendored three.js, the avatars' labels and
+    captions as JSON, each GLB as base64 in its own script element."""
     version, license_text, modules = _vendored()
     import_map = {"imports": {
         spec: "data:text/javascript;base64," + base64.b64encode(text.encode("utf-8")).decode("ascii")
@@ -180,11 +195,10 @@ def write_player_html(path, avatars, *, title="scapekit avatars", captions=None,
         f"{base64.b64encode(data).decode('ascii')}</script>"
         for i, (_, data) in enumerate(entries))
     notice = license_text.replace("--", "- -").strip()
-    page = _PAGE.format(
+    return _PAGE.format(
         title=html.escape(title), three_version=html.escape(version), license=notice,
         import_map=_script_json(import_map), meta=_script_json(meta), glbs=glbs,
         checked=" checked" if in_place else "", style=_STYLE, app=_APP)
-    return atomic_write_bytes(path, page.encode("utf-8"))
 
 
 _PAGE = """<!doctype html>
