@@ -113,12 +113,37 @@ def test_normals_are_unit_and_point_out_of_the_body(body, tmp_path):
             assert sign * scan.normals[extreme, axis] > 0.5
 
 
+def _texel(image, uvs):
+    """The texel of ``image`` (h, w, c) each UV (n, 2) falls in (v up, as trimesh reads glTF's
+    UVs)."""
+    h, w = image.shape[:2]
+    x = np.clip(np.floor(uvs[:, 0] * w).astype(int), 0, w - 1)
+    y = np.clip(np.floor((1.0 - uvs[:, 1]) * h).astype(int), 0, h - 1)
+    return image[y, x].astype(np.int16)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "trimesh 5.2.4 (constraints.txt) packs a scene's textures into one atlas by multiplying "
+    "each texture by its uint8 baseColorFactor (0-255, not 0-1) and wrapping to uint8 "
+    "(trimesh.visual.material.pack, multiply_factor): with a white factor the atlas holds "
+    "(texel * 255) % 256; load_scan must pack the textures itself or normalise the factor first"))
 def test_scene_meshes_are_concatenated_with_their_transforms(body, tmp_path):
-    vertices, faces, uvs, _, image = body
+    vertices, faces, uvs, _, _ = body
     upper = faces[:, 0] >= len(vertices) // 2
-    parts = [textured(vertices, faces[m], uvs, image) for m in (upper, ~upper)]
-    for part in parts:
+    # Two parts, each with its own texture, as a scanner writing one mesh per material does,
+    # baseColorFactor white (what the file shows is the texture itself). Smooth ramps, so
+    # the half-texel inset of trimesh's atlas moves a read by at most one 4-unit step.
+    y, x = np.mgrid[0:64, 0:64]
+    images = [np.stack([4 * x, 4 * y, np.full_like(x, 200)], axis=-1).astype(np.uint8),
+              np.stack([4 * y, 4 * x, np.full_like(x, 40)], axis=-1).astype(np.uint8)]
+    parts = []
+    for m, image in zip((upper, ~upper), images):
+        material = trimesh.visual.material.PBRMaterial(
+            baseColorTexture=Image.fromarray(image), baseColorFactor=[1.0, 1.0, 1.0, 1.0])
+        part = trimesh.Trimesh(vertices, faces[m], process=False,
+                               visual=trimesh.visual.TextureVisuals(uv=uvs, material=material))
         part.remove_unreferenced_vertices()
+        parts.append(part)
     shift = np.eye(4)
     shift[:3, 3] = [0.5, 0.0, 0.0]
     scene = trimesh.Scene()
@@ -129,9 +154,17 @@ def test_scene_meshes_are_concatenated_with_their_transforms(body, tmp_path):
     assert scan.n_scan_faces == len(faces)
     assert scan.n_scan_verts == sum(len(p.vertices) for p in parts)
     moved = np.vstack([parts[0].vertices, parts[1].vertices + shift[:3, 3]])
-    assert {tuple(r) for r in np.round(scan.mesh.vertices, 5)} == {tuple(r) for r in np.round(moved, 5)}
-    assert scan.uvs is not None and scan.uvs.shape == (scan.n_scan_verts, 2)
-    assert scan.texture is not None
+    key = {tuple(r): i for i, r in enumerate(np.round(moved, 5))}
+    assert len(key) == len(moved)  # every part vertex is told apart by its position
+    source = np.array([key[tuple(r)] for r in np.round(scan.mesh.vertices, 5)])
+    assert np.array_equal(np.sort(source), np.arange(len(moved)))  # each vertex once, moved
+    # The texture: each scan vertex's UV reads, in the loaded texture, what its UV read in its
+    # own part's image (the images may be packed into one atlas, the UVs remapped into it).
+    assert scan.uvs.shape == (scan.n_scan_verts, 2)
+    expected = np.vstack([_texel(image, part.visual.uv) for image, part in zip(images, parts)])
+    got = _texel(np.asarray(scan.texture.convert("RGB")), scan.uvs)
+    close = (np.abs(got - expected[source]) <= 8).all(axis=1)
+    assert close.mean() > 0.99, f"{close.mean():.1%} of the vertices read their own colour"
 
 
 def test_point_cloud_loads_without_faces(body, tmp_path):
