@@ -18,6 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..._checks import as_array, as_parents
+from ...geometry import matrix_to_quaternion
 from ...errors import BadInputError
 from .playback import pose_clip
 from .source_pose import source_pose, template_bones
@@ -93,17 +94,6 @@ def _leg_length(joints, index, skeleton):
 
 
 
-def _quaternions(rotations):
-    """(n_keys, 3, 3) -> (n_keys, 4) unit x, y, z, w, consecutive keys in one hemisphere."""
-    from scipy.spatial.transform import Rotation
-
-    q = Rotation.from_matrix(rotations).as_quat()
-    for k in range(1, len(q)):
-        if q[k] @ q[k - 1] < 0:
-            q[k] = -q[k]
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
 def walk_cycle(skeleton="game_engine", *, rest_frames, joints, parents, bone_names, fps=30.0,
                in_place=False, keep_bind_pose=False, floor=0.0, name="walk"):
     """The CC0 walk cycle retargeted to a rig, as an animation clip for :func:`write_glb`.
@@ -151,11 +141,10 @@ def walk_cycle(skeleton="game_engine", *, rest_frames, joints, parents, bone_nam
 
     Examples
     --------
-    >>> from scapekit.assets import bone_frame, load_template
+    >>> from scapekit.assets import load_template
     >>> t = load_template(); s = t.skeleton("game_engine")
-    >>> heads = s.heads(t.points)
-    >>> clip = walk_cycle(rest_frames=bone_frame(heads, s.tails(t.points), s.roll),
-    ...                   joints=heads, parents=s.parents, bone_names=s.bone_names)
+    >>> clip = walk_cycle(rest_frames=s.rest_frames(t.points), joints=s.heads(t.points),
+    ...                   parents=s.parents, bone_names=s.bone_names)
     >>> clip["rotations"]["thigh_l"].shape
     (51, 4)
     """
@@ -233,7 +222,7 @@ def _clip(rig, name, times, world, hips_world):
     for bone in BONE_MAPS[skeleton]:
         j, p = index[bone], parents[index[bone]]
         local = world[:, j] if p < 0 else np.swapaxes(world[:, p], 1, 2) @ world[:, j]
-        rotations[bone] = _quaternions(local)
+        rotations[bone] = matrix_to_quaternion(local, continuous=True)
     hips = HIPS[skeleton]
     h, p = index[hips], parents[index[hips]]
     position = hips_world

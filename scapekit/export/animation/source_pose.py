@@ -47,13 +47,13 @@ class TemplateBones(NamedTuple):
 
 
 def template_bones(skeleton: str) -> TemplateBones:
-    """The template's ``skeleton`` at rest (its rest frames by :func:`scapekit.assets.bone_frame`)."""
-    from ...assets import bone_frame, load_template
+    """The template's ``skeleton`` at rest (:meth:`scapekit.assets.Skeleton.rest_frames`)."""
+    from ...assets import load_template
 
     template = load_template()
     skel = template.skeleton(skeleton)
-    heads, tails = skel.heads(template.points), skel.tails(template.points)
-    return TemplateBones(skel, heads, tails, bone_frame(heads, tails, skel.roll),
+    return TemplateBones(skel, skel.heads(template.points), skel.tails(template.points),
+                         skel.rest_frames(template.points),
                          {b: j for j, b in enumerate(skel.bone_names)})
 
 

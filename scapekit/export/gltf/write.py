@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..._io import atomic_write_bytes
+from ...geometry import matrix_to_quaternion, vertex_normals
 from .buffer import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, LINEAR, LINEAR_MIPMAP_LINEAR, Buffer, pygltflib
 from .validate import GlbInputs, check_folder, check_inputs
 
@@ -101,35 +102,13 @@ def write_glb(path, vertices, faces, *, bone_names, parents, joint_positions, we
     return atomic_write_bytes(path, b"".join(buf.gltf.save_to_bytes()))
 
 
-def _vertex_normals(vertices, faces):
-    """Area-weighted unit vertex normals; +Y for vertices no triangle with area touches."""
-    v0, v1, v2 = (vertices[faces[:, k]] for k in range(3))
-    doubled = np.cross(v1 - v0, v2 - v0)  # 2 * area * unit normal
-    corners = faces.ravel()
-    normals = np.stack([np.bincount(corners, weights=np.repeat(doubled[:, c], 3),
-                                    minlength=len(vertices)) for c in range(3)], axis=1)
-    length = np.linalg.norm(normals, axis=1, keepdims=True)
-    flat = length[:, 0] <= 1e-300
-    normals[flat], length[flat] = (0.0, 1.0, 0.0), 1.0
-    return normals / length
-
-
-def _quaternions(rotations):
-    """(n, 3, 3) rotation matrices -> (n, 4) unit quaternions x, y, z, w with w >= 0."""
-    from scipy.spatial.transform import Rotation
-
-    q = Rotation.from_matrix(rotations).as_quat()
-    q *= np.where(q[:, 3:] < 0, -1.0, 1.0)
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
-
-
 def _add_mesh(buf: Buffer, glb: GlbInputs, name: str) -> None:
     """The vertex attributes, the triangle indices, the material and the mesh."""
     g = buf.g
     attributes = g.Attributes(
         POSITION=buf.accessor(glb.vertices.astype(np.float32), target=ARRAY_BUFFER, bounds=True),
-        NORMAL=buf.accessor(_vertex_normals(glb.vertices, glb.faces).astype(np.float32),
-                            target=ARRAY_BUFFER))
+        NORMAL=buf.accessor(vertex_normals(glb.vertices, glb.faces, fallback=(0.0, 1.0, 0.0))
+                            .astype(np.float32), target=ARRAY_BUFFER))
     if glb.uvs is not None:
         flipped = np.column_stack([glb.uvs[:, 0], 1.0 - glb.uvs[:, 1]]).astype(np.float32)
         attributes.TEXCOORD_0 = buf.accessor(flipped, target=ARRAY_BUFFER)
@@ -170,7 +149,7 @@ def _add_skeleton(buf: Buffer, glb: GlbInputs, name: str) -> None:
     parent_rot = np.array([world[p] if p >= 0 else np.eye(3) for p in parents])
     parent_pos = np.array([heads[p] if p >= 0 else np.zeros(3) for p in parents])
     local_t = np.einsum("nji,nj->ni", parent_rot, heads - parent_pos)
-    local_q = (_quaternions(np.einsum("nji,njk->nik", parent_rot, world))
+    local_q = (matrix_to_quaternion(np.einsum("nji,njk->nik", parent_rot, world))
                if glb.has_rotations else None)
     for j, bone in enumerate(names):
         gltf.nodes.append(g.Node(
