@@ -62,11 +62,12 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from .._checks import as_array, as_choice, as_mesh, as_points, as_weights
 from ..errors import BadInputError
-from ..geometry import cotangent_laplacian, vertex_areas, vertex_normals
-from ..geometry.sparse_solve import MASS_REGULARIZATION, spd_solver, usable_faces
-from .transfer import (_faces, _points, _weights, barycentric_weights, closest_triangle_barycentrics,
-                       normalize_rows)
+from ..geometry import (cotangent_laplacian, spd_solver, triangle_normals, usable_faces, vertex_areas,
+                        vertex_normals)
+from ..geometry.sparse_solve import MASS_REGULARIZATION
+from .transfer import barycentric_weights, closest_triangle_barycentrics, normalize_rows
 
 __all__ = ["HarmonicSolver", "HarmonicWeights", "harmonic_weights", "compatible_boundary",
            "compatible_projection"]
@@ -115,17 +116,14 @@ class HarmonicSolver:
     """
 
     def __init__(self, vertices, faces, boundary, *, factorization="auto"):
-        vertices = _points(vertices, "vertices", "n_verts")
-        faces = _faces(faces, len(vertices))
+        vertices, faces = as_mesh(vertices, faces)
         n = len(vertices)
-        boundary = np.asarray(boundary, dtype=np.int64).ravel()
+        boundary = as_array(np.ravel(boundary), "boundary", ("n_boundary",), integer=True)
         if len(boundary) and (boundary.min() < 0 or boundary.max() >= n):
             raise BadInputError(f"boundary indices should lie in 0..{n - 1}")
         if len(np.unique(boundary)) != len(boundary):
             raise BadInputError("boundary indices should be distinct")
-        if factorization not in ("auto", "cholespy", "splu"):
-            raise BadInputError(f"factorization should be 'auto', 'cholespy' or 'splu', "
-                                f"got {factorization!r}")
+        as_choice(factorization, ("auto", "cholespy", "splu"), "factorization")
         self.n_verts = n
         self.boundary = boundary
         good = usable_faces(vertices, faces)
@@ -174,12 +172,9 @@ class HarmonicSolver:
             The values on the boundary, the harmonic interpolation on the free vertices of
             components with a boundary, NaN where ``~self.solvable``.
         """
-        values = np.asarray(values, dtype=float)
-        vector = values.ndim == 1
-        values = values.reshape(len(values), -1)
-        if len(values) != len(self.boundary):
-            raise BadInputError(f"values should have {len(self.boundary)} rows (one per "
-                                f"boundary vertex), got {len(values)}")
+        vector = np.ndim(values) == 1
+        values = as_array(np.reshape(values, (-1, 1)) if vector else values, "values",
+                          (len(self.boundary), "k"))
         out = np.full((self.n_verts, values.shape[1]), np.nan)
         out[self.boundary] = values
         if self._solve_free is not None:
@@ -329,12 +324,9 @@ def compatible_projection(points, normals, vertices, faces, *, max_angle=60.0, m
     >>> bool(f[0] == 0 and np.isclose(d[0], 0.03) and np.allclose(b @ V[F[0]], [[0.2, 0.2, 0]]))
     True
     """
-    from ..geometry import triangle_normals
-
-    points = _points(points, "points", "n")
-    normals = _points(normals, "normals", "n")
-    vertices = _points(vertices, "vertices", "n_verts")
-    faces = _faces(faces, len(vertices))
+    points = as_points(points, "points")
+    normals = as_points(normals, "normals", n=len(points), rows="one per point")
+    vertices, faces = as_mesh(vertices, faces)
     n = len(points)
     min_cos = np.cos(np.radians(max_angle)) - 1e-12
     face_normals = triangle_normals(vertices, faces)
@@ -415,16 +407,50 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
     vertices untouched.
     """
     t_start = time.perf_counter()
-    scan_vertices = _points(scan_vertices, "scan_vertices", "n_scan_verts")
-    scan_faces = _faces(scan_faces, len(scan_vertices), "scan_faces")
-    model_vertices = _points(model_vertices, "model_vertices", "n_verts")
-    model_faces = _faces(model_faces, len(model_vertices), "model_faces")
-    weights_in = _weights(model_weights, len(model_vertices))
-    n_scan, n_joints = len(scan_vertices), weights_in.shape[1]
-    if pairing not in _PAIRINGS:
-        raise BadInputError(f"pairing should be one of {_PAIRINGS}, got {pairing!r}")
+    scan_vertices, scan_faces = as_mesh(scan_vertices, scan_faces, names=("scan_vertices", "scan_faces"))
+    model_vertices, model_faces = as_mesh(model_vertices, model_faces,
+                                          names=("model_vertices", "model_faces"))
+    weights_in = as_weights(model_weights, len(model_vertices), "model_weights")
+    as_choice(pairing, _PAIRINGS, "pairing")
 
     scan_normals = vertex_normals(scan_vertices, scan_faces)
+    boundary, values, n_pairs = _boundary_values(
+        pairing, scan_vertices, scan_normals, model_vertices, model_faces, weights_in,
+        max_angle=max_angle, max_distance=max_distance, n_candidates=n_candidates)
+
+    solver = HarmonicSolver(scan_vertices, scan_faces, boundary, factorization=factorization)
+    t0 = time.perf_counter()
+    h = solver.solve(values)
+    solve_only = time.perf_counter() - t0
+
+    weights, source = _scan_weights(h, solver.solvable, boundary, values, scan_vertices,
+                                    model_vertices, model_faces, weights_in)
+    report = {
+        "n_boundary": int(len(boundary)),
+        "n_pairs": int(n_pairs),
+        "pairing": pairing,
+        "n_islands": int(solver.n_islands),
+        "n_islands_without_boundary": int(solver.n_islands_without_boundary),
+        "n_barycentric": int((source == SOURCE_BARYCENTRIC).sum()),
+        "n_degenerate_faces": int(solver.n_degenerate_faces),
+        "factorization": solver.factorization,
+        "factor_seconds": solver.factor_seconds,
+        "solve_seconds": solver.factor_seconds + solve_only,
+        "seconds": time.perf_counter() - t_start,
+    }
+    return HarmonicWeights(weights=weights, boundary=boundary, boundary_values=values,
+                           source=source, report=report)
+
+
+def _boundary_values(pairing, scan_vertices, scan_normals, model_vertices, model_faces, weights_in,
+                     *, max_angle, max_distance, n_candidates):
+    """The fixed scan vertices of eq. 7 and their weights: ``(boundary, values, n_pairs)``.
+
+    ``"model"``: each model vertex's closest compatible scan vertex takes its weights (a scan
+    vertex several model vertices chose takes their mean). ``"scan"``: each scan vertex with a
+    compatible point on M' takes the weights interpolated there.
+    """
+    n_joints = weights_in.shape[1]
     if pairing == "model":
         model_index, scan_index = compatible_boundary(
             scan_vertices, scan_normals, model_vertices, vertex_normals(model_vertices, model_faces),
@@ -434,44 +460,29 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
         values = np.zeros((len(boundary), n_joints))
         np.add.at(values, inverse, weights_in[model_index])
         values /= counts[:, None]
-        n_pairs = len(model_index)
-    else:
-        face_index, bary, _ = compatible_projection(
-            scan_vertices, scan_normals, model_vertices, model_faces, max_angle=max_angle,
-            max_distance=max_distance, n_candidates=64 if n_candidates is None else n_candidates)
-        boundary = np.flatnonzero(face_index >= 0)
-        corners = model_faces[face_index[boundary]]
-        values = normalize_rows(np.einsum("bk,bkj->bj", bary[boundary], weights_in[corners]))
-        n_pairs = len(boundary)
+        return boundary, values, len(model_index)
+    face_index, bary, _ = compatible_projection(
+        scan_vertices, scan_normals, model_vertices, model_faces, max_angle=max_angle,
+        max_distance=max_distance, n_candidates=64 if n_candidates is None else n_candidates)
+    boundary = np.flatnonzero(face_index >= 0)
+    corners = model_faces[face_index[boundary]]
+    values = normalize_rows(np.einsum("bk,bkj->bj", bary[boundary], weights_in[corners]))
+    return boundary, values, len(boundary)
 
-    solver = HarmonicSolver(scan_vertices, scan_faces, boundary, factorization=factorization)
-    t0 = time.perf_counter()
-    h = solver.solve(values)
-    solve_only = time.perf_counter() - t0
 
+def _scan_weights(h, solvable, boundary, values, scan_vertices, model_vertices, model_faces,
+                  weights_in):
+    """``(weights, source)``: the harmonic solution clipped and renormalised, the boundary's
+    values exactly, and the barycentric baseline where the solve defines nothing."""
+    n_scan, n_joints = len(scan_vertices), weights_in.shape[1]
     source = np.full(n_scan, SOURCE_HARMONIC, dtype=np.int8)
     source[boundary] = SOURCE_BOUNDARY
     weights = np.zeros((n_scan, n_joints))
-    ok = solver.solvable
-    weights[ok] = normalize_rows(h[ok])
+    weights[solvable] = normalize_rows(h[solvable])
     weights[boundary] = values  # exact, untouched by rounding in the normalisation
-    fallback = ~ok | (weights.sum(axis=1) <= 0)
+    fallback = ~solvable | (weights.sum(axis=1) <= 0)
     if fallback.any():
         weights[fallback] = barycentric_weights(scan_vertices[fallback], model_vertices,
                                                 model_faces, weights_in)
         source[fallback] = SOURCE_BARYCENTRIC
-    report = {
-        "n_boundary": int(len(boundary)),
-        "n_pairs": int(n_pairs),
-        "pairing": pairing,
-        "n_islands": int(solver.n_islands),
-        "n_islands_without_boundary": int(solver.n_islands_without_boundary),
-        "n_barycentric": int(fallback.sum()),
-        "n_degenerate_faces": int(solver.n_degenerate_faces),
-        "factorization": solver.factorization,
-        "factor_seconds": solver.factor_seconds,
-        "solve_seconds": solver.factor_seconds + solve_only,
-        "seconds": time.perf_counter() - t_start,
-    }
-    return HarmonicWeights(weights=weights, boundary=boundary, boundary_values=values,
-                           source=source, report=report)
+    return weights, source

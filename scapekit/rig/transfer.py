@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from .._checks import as_array, as_choice, as_faces, as_mesh, as_points, as_weights
 from ..errors import BadInputError
 from ..geometry import vertex_areas
 
@@ -66,9 +67,8 @@ def closest_triangle_barycentrics(points, vertices, faces):
     """
     import igl
 
-    points = _points(points, "points", "n")
-    vertices = _points(vertices, "vertices", "n_verts")
-    faces = _faces(faces, len(vertices))
+    points = as_points(points, "points")
+    vertices, faces = as_mesh(vertices, faces)
     if len(points) == 0:
         return np.zeros(0, np.intp), np.zeros((0, 3)), np.zeros(0)
     sqr, face_index, closest = igl.point_mesh_squared_distance(points, vertices, faces)
@@ -164,21 +164,17 @@ def transfer_joint_coordinates(scan_vertices, scan_faces, model_vertices, model_
     BadInputError
         On malformed arrays, or when a joint gets zero total weight on the scan.
     """
-    scan_vertices = _points(scan_vertices, "scan_vertices", "n_scan_verts")
-    model_vertices = _points(model_vertices, "model_vertices", "n_verts")
-    model_faces = _faces(model_faces, len(model_vertices), "model_faces")
-    if area_weighting not in _AREA_WEIGHTINGS:
-        raise BadInputError(f"area_weighting should be one of {_AREA_WEIGHTINGS}, "
-                            f"got {area_weighting!r}")
-    coords_in = model_coords.toarray() if sp.issparse(model_coords) else np.asarray(model_coords, float)
-    if coords_in.ndim != 2 or coords_in.shape[1] != len(model_vertices):
-        raise BadInputError(f"model_coords should be an (n_joints, {len(model_vertices)}) array, "
-                            f"got shape {coords_in.shape}")
+    scan_vertices = as_points(scan_vertices, "scan_vertices", axis="n_scan_verts")
+    model_vertices, model_faces = as_mesh(model_vertices, model_faces,
+                                          names=("model_vertices", "model_faces"))
+    as_choice(area_weighting, _AREA_WEIGHTINGS, "area_weighting")
+    coords_in = as_array(model_coords.toarray() if sp.issparse(model_coords) else model_coords,
+                         "model_coords", ("n_joints", len(model_vertices)))
 
     if scan_faces is None:
         scan_area = np.ones(len(scan_vertices))
     else:
-        scan_faces = _faces(scan_faces, len(scan_vertices), "scan_faces")
+        scan_faces = as_faces(scan_faces, len(scan_vertices), "scan_faces")
         scan_area = vertex_areas(scan_vertices, scan_faces)
 
     per_vertex = coords_in
@@ -226,10 +222,10 @@ def barycentric_weights(scan_vertices, model_vertices, model_faces, model_weight
     (a scan vertex jumping to another limb's triangle) onto the scan: the artefacts harmonic
     weights (eq. 7, :func:`scapekit.rig.harmonic_weights`) smooth out.
     """
-    scan_vertices = _points(scan_vertices, "scan_vertices", "n_scan_verts")
-    model_vertices = _points(model_vertices, "model_vertices", "n_verts")
-    model_faces = _faces(model_faces, len(model_vertices), "model_faces")
-    weights = _weights(model_weights, len(model_vertices))
+    scan_vertices = as_points(scan_vertices, "scan_vertices", axis="n_scan_verts")
+    model_vertices, model_faces = as_mesh(model_vertices, model_faces,
+                                          names=("model_vertices", "model_faces"))
+    weights = as_weights(model_weights, len(model_vertices), "model_weights")
     P, _ = interpolation_matrix(scan_vertices, model_vertices, model_faces)
     return normalize_rows(np.asarray(P @ weights))
 
@@ -243,38 +239,15 @@ def normalize_rows(weights):
     return np.divide(weights, total, out=np.zeros_like(weights), where=total > 0)
 
 
+# Bone heat (scapekit/rig/boneheat.py) still imports these three names; they are _checks calls
+# and go once it calls scapekit._checks itself.
 def _weights(model_weights, n_verts):
-    w = model_weights.toarray() if sp.issparse(model_weights) else np.asarray(model_weights, float)
-    if w.ndim != 2 or w.shape[0] != n_verts:
-        raise BadInputError(f"model_weights should be an ({n_verts}, n_joints) array, "
-                            f"got shape {w.shape}")
-    if not np.all(np.isfinite(w)):
-        raise BadInputError("model_weights contain non-finite values")
-    return w
+    return as_weights(model_weights, n_verts, "model_weights")
 
 
 def _points(array, name, axis):
-    try:
-        arr = np.asarray(array)
-    except (TypeError, ValueError):
-        raise BadInputError(f"{name} should be an ({axis}, 3) float array") from None
-    if arr.dtype.kind not in "iuf" or arr.ndim != 2 or arr.shape[1] != 3:
-        raise BadInputError(f"{name} should be an ({axis}, 3) float array, "
-                            f"got shape {arr.shape} and dtype {arr.dtype}")
-    arr = np.ascontiguousarray(arr, dtype=np.float64)
-    if not np.all(np.isfinite(arr)):
-        raise BadInputError(f"{name} contain non-finite coordinates")
-    return arr
+    return as_points(array, name, axis=axis)
 
 
 def _faces(array, n_verts, name="faces"):
-    arr = np.asarray(array)
-    if arr.dtype.kind not in "iu" or arr.ndim != 2 or arr.shape[1] != 3:
-        raise BadInputError(f"{name} should be an (n_faces, 3) integer array, "
-                            f"got shape {arr.shape} and dtype {arr.dtype}")
-    if len(arr) == 0:
-        raise BadInputError(f"{name} is empty")
-    if arr.min() < 0 or arr.max() >= n_verts:
-        raise BadInputError(f"{name} index outside 0..{n_verts - 1} "
-                            f"(min {arr.min()}, max {arr.max()})")
-    return np.ascontiguousarray(arr, dtype=np.int64)
+    return as_faces(array, n_verts, name)
