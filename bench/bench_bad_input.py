@@ -10,7 +10,7 @@ unless ``--bodies`` / ``--quick`` ask for it). Per case: the outcome (handled, r
 FAILED CONTRACT with the reasons), the exit code, the seconds, and the line a user reads (the
 error, else the warnings). The contract (issue #7): exit 0 and the output written, or exit 2
 and one line saying what is wrong and what to do; no traceback, no output left behind, the
-input byte-identical. Exits 1 if any case fails it.
+input byte-identical. Exits 1 if any case fails it, or if an ``--only`` name is no case.
 """
 
 from __future__ import annotations
@@ -48,6 +48,11 @@ def main(argv=None) -> int:
         scapekit.fit.FitOptions = functools.partial(scapekit.fit.FitOptions, max_rounds=4, min_rounds=2,
                                                     hypothesis_rounds=1)
     cases = [c for c in bi.CASES if not args.only or c.name in args.only]
+    unknown = sorted(set(args.only or ()) - {c.name for c in bi.CASES})
+    for name in unknown:  # a case asked for and not run is an error, not a shorter table
+        print(f"ERROR: --only {name!r}: no such case in tests/bad_inputs.py", file=sys.stderr, flush=True)
+    if not cases:
+        return 1
     bodies = bi.Bodies()
     rows = []
     with tempfile.TemporaryDirectory(prefix="scapekit-bad-input-") as root:
@@ -77,7 +82,9 @@ def main(argv=None) -> int:
     counts = {o: sum(r["outcome"] == o for r in rows) for o in ("handled", "refused", "FAILED CONTRACT")}
     print(f"\n{len(rows)} cases: {counts['handled']} handled, {counts['refused']} refused, "
           f"{counts['FAILED CONTRACT']} failed the contract; {sum(r['seconds'] for r in rows):.0f} s")
-    return 1 if failed else 0
+    for name in unknown:
+        print(f"ERROR: --only {name!r}: no such case in tests/bad_inputs.py", file=sys.stderr)
+    return 1 if failed or unknown else 0
 
 
 if __name__ == "__main__":

@@ -20,17 +20,24 @@ Per scan: fit, rig, set up a Reshaper (correspondence + factorisation timed), th
 
 Targets (issue #5): |achieved − requested| ≤ 1 cm; target mode within 1 cm; slider ≤ 16 ms on
 a 100K-vertex scan; setup ≤ 3 s.
+
+A missing input (manifest, case file, real mesh, ``--only`` name) is a printed error, a case
+that raises is an ERROR row with the exception's type, and either makes the exit code 1
+(``bench/_inputs.py``). A real mesh the loader or a stage refuses (``ScapekitError``) is a
+refused row, not an error; a change outside the database (``BadInputError``) is "—".
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from _inputs import REAL, SCANS, Inputs, error_row
 
 HERE = Path(__file__).resolve().parent
 
@@ -50,6 +57,7 @@ def _glb_identity(scan, parts, vertices, joints):
 
 
 def bench_case(name, scan, model, regression, deltas):
+    from scapekit.errors import BadInputError
     from scapekit.export._avatar import AvatarParts
     from scapekit.fit import fit_scan
     from scapekit.reshape import ATTRIBUTES, Reshaper
@@ -69,7 +77,7 @@ def bench_case(name, scan, model, regression, deltas):
         for d in deltas:
             try:
                 r = R.reshape({a: d})
-            except Exception as exc:  # outside the database: refused, reported
+            except BadInputError as exc:  # outside what the database spans: refused, reported
                 row["changes"][f"{a}{d:+g}"] = {"refused": str(exc)}
                 continue
             got = r.achieved[a] - r.before[a]
@@ -114,15 +122,23 @@ def bench_case(name, scan, model, regression, deltas):
     return row
 
 
-def main(argv=None):
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--scans", type=Path, default=HERE / "data" / "scans")
-    parser.add_argument("--real", type=Path, default=HERE / "data" / "real")
+    parser.add_argument("--scans", type=Path, default=SCANS)
+    parser.add_argument("--real", type=Path, default=REAL)
     parser.add_argument("--only", nargs="*")
     parser.add_argument("--deltas", nargs="*", type=float, default=[-10.0, -5.0, 5.0, 10.0])
     parser.add_argument("--json", type=Path, default=HERE / "results" / "reshape.json")
     args = parser.parse_args(argv)
+    inputs = Inputs(args.only)
+    synthetic = [(c["name"], args.scans / c["file"], {}) for c in inputs.synthetic(args.scans)]
+    real = inputs.real(args.real)
+    cases = synthetic + real
+    inputs.check_only()
+    if not cases:
+        return inputs.exit_code()
 
+    from scapekit.errors import ScapekitError
     from scapekit.model import load_or_build_model
     from scapekit.reshape import ATTRIBUTES, load_or_build_regression
     from scapekit.scan import load_scan
@@ -130,25 +146,22 @@ def main(argv=None):
     model = load_or_build_model()
     regression = load_or_build_regression(model)
     print(regression.summary(), flush=True)
-    cases = []
-    manifest = json.loads((args.scans / "manifest.json").read_text()) if (args.scans / "manifest.json").exists() else {"cases": []}
-    for case in manifest["cases"]:
-        if not args.only or case["name"] in args.only:
-            cases.append((case["name"], args.scans / case["file"], {}))
-    for name, kwargs in (("cgal-man.off", {"units": "m"}), ("DancingGirl.ply", {})):
-        if (args.real / name).exists() and (not args.only or name in args.only):
-            cases.append((name, args.real / name, kwargs))
     rows = []
     for name, path, kwargs in cases:
         try:
             rows.append(bench_case(name, load_scan(path, **kwargs), model, regression, args.deltas))
-        except Exception as exc:
-            rows.append({"case": name, "error": f"{type(exc).__name__}: {exc}"})
+        except ScapekitError as exc:
+            if (name, path, kwargs) in real:  # a real mesh the loader or a stage refused: a result
+                rows.append({"case": name, "refused": f"{type(exc).__name__}: {exc}"})
+            else:  # the synthetic scans are made to be reshaped
+                rows.append(error_row(name, exc))
+        except Exception as exc:  # anything else is a failure of scapekit, not a refusal
+            rows.append(error_row(name, exc))
         print(json.dumps({k: v for k, v in rows[-1].items() if k != "changes"}), flush=True)
 
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(rows, indent=2))
-    ok = [r for r in rows if "error" not in r]
+    ok = [r for r in rows if "error" not in r and "refused" not in r]
     keys = [f"{a}{d:+g}" for a in ATTRIBUTES for d in args.deltas]
     print("\nRequested vs achieved change on the scan, |error| cm (held attributes' largest drift), per case")
     print("| case | " + " | ".join(keys) + " |")
@@ -180,9 +193,10 @@ def main(argv=None):
               f"slider median {np.median([r['slider_ms'] for r in ok]):.2f} ms; "
               f"setup max {max(r['setup_s'] for r in ok):.2f} s")
     for r in rows:
-        if "error" in r:
-            print(f"{r['case']}: {r['error']}")
+        if "refused" in r:
+            print(f"{r['case']}: refused ({r['refused']})")
+    return inputs.exit_code(rows)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

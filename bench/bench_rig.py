@@ -21,6 +21,10 @@ are saved):
 
 Targets (issue #4): joints ≤ 12 mm; harmonic ½·L1 ≤ 0.08 and below both baselines
 (barycentric and bone heat). Writes ``bench/results/rig.json``.
+
+A missing input (manifest, case file, real mesh, ``--only`` name) is a printed error, a case
+that raises is an ERROR row with the exception's type, and either makes the exit code 1
+(``bench/_inputs.py``).
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from _inputs import SCANS, Inputs, error_row
 
 HERE = Path(__file__).resolve().parent
 
@@ -121,87 +126,101 @@ def measured(fn):
     return weights, time.perf_counter() - tic, max(_peak_rss_mb() - start, 0.0)
 
 
-def main(argv=None):
+def main(argv=None) -> int:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--scans", type=Path, default=HERE / "data" / "scans")
+    parser.add_argument("--scans", type=Path, default=SCANS)
     parser.add_argument("--fits", type=Path, help="folder of saved fits: loaded if there, else fitted and saved")
     parser.add_argument("--only", nargs="*")
     parser.add_argument("--json", type=Path, default=HERE / "results" / "rig.json")
     args = parser.parse_args(argv)
+    inputs = Inputs(args.only)
+    cases = inputs.synthetic(args.scans)
+    inputs.check_only()
+    if not cases:
+        return inputs.exit_code()
 
     from scapekit.assets import load_template
-    from scapekit.fit import Fit, fit_scan
-    from scapekit.geometry import linear_blend_skinning
     from scapekit.model import load_or_build_model
-    from scapekit.rig import (barycentric_weights, bone_heat_weights, harmonic_weights, interpolation_matrix,
-                              rig_scan)
-    from scapekit.rig.stage import bone_tails
-    from scapekit.scan import load_scan
-    from scapekit.synthetic import load_truth, scored_joints, truth_in_scan_frame
+    from scapekit.synthetic import scored_joints
 
     model = load_or_build_model()
     template = load_template()
     scored = scored_joints(model.bone_names)
     poses = {name: test_pose(model, spec) for name, spec in TEST_POSES.items()}
     deform = np.asarray(model.weights).sum(axis=0) > 0
-    manifest = json.loads((args.scans / "manifest.json").read_text())
     rows = []
-    for case in manifest["cases"]:
-        if args.only and case["name"] not in args.only:
-            continue
-        scan = load_scan(args.scans / case["file"])
-        saved = args.fits / f"{case['name']}.fit.npz" if args.fits else None
-        if saved is not None and saved.exists():
-            fit = Fit.load(saved)
-        else:
-            fit = fit_scan(scan, model)
-            if saved is not None:
-                saved.parent.mkdir(parents=True, exist_ok=True)
-                fit.save(saved)
-        rig = rig_scan(scan, fit, model, method="barycentric", force=True)  # joints and frames only
-        truth = load_truth(args.scans / case["truth"])
-        joints = truth_in_scan_frame(truth["true_joints"], case, scan)
-        true_body = truth_in_scan_frame(truth["true_vertices_model_frame"], case, scan)
-        P, _ = interpolation_matrix(scan.vertices, true_body, template.faces)
-        true_w = np.asarray(P @ model.weights)
-
-        V, F = np.asarray(scan.vertices, dtype=np.float64), np.asarray(scan.faces)
-        tails = bone_tails(fit, model, rig.joints)
-        runs = {
-            "harmonic": lambda: harmonic_weights(V, F, fit.vertices, model.faces, model.weights,
-                                                 pairing="scan").weights,
-            "eq7": lambda: harmonic_weights(V, F, fit.vertices, model.faces, model.weights,
-                                            pairing="model").weights,
-            "barycentric": lambda: barycentric_weights(V, fit.vertices, model.faces, model.weights),
-            "boneheat": lambda: bone_heat_weights(V, F, rig.joints, tails, deform=deform,
-                                                  model_vertices=fit.vertices, model_faces=model.faces,
-                                                  model_weights=model.weights).weights,
-        }
-        transforms = [pose_transforms(rig, pose) for pose in poses.values()]
-        true_posed = [linear_blend_skinning(V, true_w, R, t) for R, t in transforms]
-        row = {"case": case["name"], "n_scan_verts": len(V), "fit_mm": fit.stats["mean_mm"],
-               "joints_mm": float(1000 * np.linalg.norm(rig.joints - joints, axis=1)[scored].mean()),
-               "fit_joints_mm": float(1000 * np.linalg.norm(fit.joints - joints, axis=1)[scored].mean())}
-        for method, run in runs.items():
-            weights, seconds, peak_mb = measured(run)
-            weights = weights.astype(np.float64)
-            per_pose = [float(1000 * np.linalg.norm(linear_blend_skinning(V, weights, R, t) - truth_posed,
-                                                    axis=1).mean())
-                        for (R, t), truth_posed in zip(transforms, true_posed)]
-            row[f"{method}_l1"] = float(0.5 * np.abs(weights - true_w).sum(axis=1).mean())
-            row[f"{method}_posed_mm"] = float(np.mean(per_pose))
-            row[f"{method}_posed_mm_by_pose"] = dict(zip(poses, per_pose))
-            row[f"{method}_s"] = seconds
-            row[f"{method}_peak_mb"] = peak_mb
+    for case in cases:
+        try:
+            row = bench_case(case, args, model, template, scored, poses, deform)
+        except Exception as exc:  # a synthetic case must rig: any exception is an ERROR row
+            row = error_row(case["name"], exc)
         rows.append(row)
         print(json.dumps({k: (round(v, 4) if isinstance(v, float) else v) for k, v in row.items()
                           if not k.endswith("by_pose")}), flush=True)
-    if not rows:
-        return
-    _print_tables(rows)
+    ok = [r for r in rows if "error" not in r]
+    if ok:
+        _print_tables(ok)
     args.json.parent.mkdir(parents=True, exist_ok=True)
     poses = {name: {bone: list(entry) for bone, entry in spec.items()} for name, spec in TEST_POSES.items()}
     args.json.write_text(json.dumps({"poses": poses, "cases": rows}, indent=1))
+    return inputs.exit_code(rows)
+
+
+def bench_case(case, args, model, template, scored, poses, deform):
+    """One row: the case's fit (or saved fit), its rig, and the four methods' weights."""
+    from scapekit.fit import Fit, fit_scan
+    from scapekit.geometry import linear_blend_skinning
+    from scapekit.rig import (barycentric_weights, bone_heat_weights, harmonic_weights, interpolation_matrix,
+                              rig_scan)
+    from scapekit.rig.stage import bone_tails
+    from scapekit.scan import load_scan
+    from scapekit.synthetic import load_truth, truth_in_scan_frame
+
+    scan = load_scan(args.scans / case["file"])
+    saved = args.fits / f"{case['name']}.fit.npz" if args.fits else None
+    if saved is not None and saved.exists():
+        fit = Fit.load(saved)
+    else:
+        fit = fit_scan(scan, model)
+        if saved is not None:
+            saved.parent.mkdir(parents=True, exist_ok=True)
+            fit.save(saved)
+    rig = rig_scan(scan, fit, model, method="barycentric", force=True)  # joints and frames only
+    truth = load_truth(args.scans / case["truth"])
+    joints = truth_in_scan_frame(truth["true_joints"], case, scan)
+    true_body = truth_in_scan_frame(truth["true_vertices_model_frame"], case, scan)
+    P, _ = interpolation_matrix(scan.vertices, true_body, template.faces)
+    true_w = np.asarray(P @ model.weights)
+
+    V, F = np.asarray(scan.vertices, dtype=np.float64), np.asarray(scan.faces)
+    tails = bone_tails(fit, model, rig.joints)
+    runs = {
+        "harmonic": lambda: harmonic_weights(V, F, fit.vertices, model.faces, model.weights,
+                                             pairing="scan").weights,
+        "eq7": lambda: harmonic_weights(V, F, fit.vertices, model.faces, model.weights,
+                                        pairing="model").weights,
+        "barycentric": lambda: barycentric_weights(V, fit.vertices, model.faces, model.weights),
+        "boneheat": lambda: bone_heat_weights(V, F, rig.joints, tails, deform=deform,
+                                              model_vertices=fit.vertices, model_faces=model.faces,
+                                              model_weights=model.weights).weights,
+    }
+    transforms = [pose_transforms(rig, pose) for pose in poses.values()]
+    true_posed = [linear_blend_skinning(V, true_w, R, t) for R, t in transforms]
+    row = {"case": case["name"], "n_scan_verts": len(V), "fit_mm": fit.stats["mean_mm"],
+           "joints_mm": float(1000 * np.linalg.norm(rig.joints - joints, axis=1)[scored].mean()),
+           "fit_joints_mm": float(1000 * np.linalg.norm(fit.joints - joints, axis=1)[scored].mean())}
+    for method, run in runs.items():
+        weights, seconds, peak_mb = measured(run)
+        weights = weights.astype(np.float64)
+        per_pose = [float(1000 * np.linalg.norm(linear_blend_skinning(V, weights, R, t) - truth_posed,
+                                                axis=1).mean())
+                    for (R, t), truth_posed in zip(transforms, true_posed)]
+        row[f"{method}_l1"] = float(0.5 * np.abs(weights - true_w).sum(axis=1).mean())
+        row[f"{method}_posed_mm"] = float(np.mean(per_pose))
+        row[f"{method}_posed_mm_by_pose"] = dict(zip(poses, per_pose))
+        row[f"{method}_s"] = seconds
+        row[f"{method}_peak_mb"] = peak_mb
+    return row
 
 
 def _print_tables(rows):
@@ -246,4 +265,4 @@ def _print_tables(rows):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
