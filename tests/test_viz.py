@@ -168,7 +168,7 @@ def test_bad_inputs_raise(sphere, chain, viewer):
         MeshViewer(v[:, :2], f)
     with pytest.raises(ValueError, match="faces"):
         MeshViewer(v, f[:, :2])
-    with pytest.raises(ValueError, match="faces should index vertices"):
+    with pytest.raises(ValueError, match="faces index vertices outside"):
         MeshViewer(v, f + len(v))
     with pytest.raises(ValueError, match="joints and parents"):
         MeshViewer(v, f, joints=j)

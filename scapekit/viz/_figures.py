@@ -23,9 +23,15 @@ from __future__ import annotations
 
 import os
 import uuid
+from dataclasses import dataclass
 from typing import Optional, Sequence
 
 import numpy as np
+
+from .._checks import as_faces, as_parents, as_points
+from ..errors import BadInputError
+from ._viewer_scene import DEFAULT_MESH_COLOR
+from ._viewer_scene import SKELETON_COLOR as _SKELETON_COLOR
 
 __all__ = ["plot_bodies", "save_figure", "VIEWS"]
 
@@ -37,8 +43,7 @@ VIEWS = {
     "side": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0)),
 }
 
-_BODY_RGB = np.array([0.80, 0.76, 0.72])
-_SKELETON_COLOR = "#e4572e"
+_BODY_RGB = np.array(DEFAULT_MESH_COLOR)
 _AMBIENT = 0.25
 
 
@@ -65,7 +70,7 @@ def _resolve_axes(ax_or_fig, data_aspect: float):
         return ax_or_fig
     if isinstance(ax_or_fig, (Figure, SubFigure)):
         return ax_or_fig.add_axes((0.0, 0.0, 1.0, 1.0))
-    raise ValueError(
+    raise BadInputError(
         "ax_or_fig should be a matplotlib Axes, a Figure, or None, got "
         f"{type(ax_or_fig).__name__}"
     )
@@ -77,14 +82,12 @@ def _shaded_triangles(v: np.ndarray, faces: np.ndarray, basis: np.ndarray):
     Returns ``(polys, rgb, xy)``: polys (k, 3, 2) screen triangles, far to
     near; rgb (k, 3) face colours; xy (n_verts, 2) projected vertices.
     """
+    from ..geometry.triangle_normals import _triangle_normals
+
     right, up, toward = basis
-    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
-    fn = np.cross(b - a, c - a)
-    length = np.linalg.norm(fn, axis=1)
-    nz = length > 0
-    facing = fn @ toward
-    keep = nz & (facing > 0)  # back-face culling (outward CCW normals)
-    fn = fn[keep] / length[keep, None]
+    fn = _triangle_normals(v, faces)  # unit, zero for triangles without area
+    keep = fn @ toward > 0  # back-face culling (outward CCW normals)
+    fn = fn[keep]
     f = faces[keep]
 
     proj = np.stack([v @ right, v @ up], axis=1)
@@ -147,104 +150,128 @@ def plot_bodies(
     are centred horizontally in equal-width slots.  Back faces are culled, so
     open meshes show no interior through holes.
     """
-    from matplotlib.collections import LineCollection, PolyCollection
-
-    from ._viewer import _check_faces, _check_parents, _check_points
-
     if view not in VIEWS:
-        raise ValueError(f"view should be one of {sorted(VIEWS)}, got {view!r}")
+        raise BadInputError(f"view should be one of {sorted(VIEWS)}, got {view!r}")
     basis = np.asarray(VIEWS[view], dtype=np.float64)
+    bodies, faces, joints_list, parents, titles = _checked_bodies(
+        list_of_vertex_arrays, faces, joints_list, parents, titles)
+    layout = _Layout.of(bodies, basis, titled=titles is not None)
+    ax = _resolve_axes(ax_or_fig, (layout.right - layout.left) / (layout.top - layout.bottom))
+    for i, v in enumerate(bodies):
+        offset = layout.offset(i)
+        _draw_body(ax, v, faces, basis, offset)
+        if joints_list is not None and joints_list[i] is not None:
+            _draw_skeleton(ax, joints_list[i], parents, basis, offset)
+        if titles is not None:
+            ax.text(i * layout.slot, layout.ymax + 0.025 * layout.span, str(titles[i]),
+                    ha="center", va="bottom", fontsize=9)
+    ax.set_xlim(layout.left, layout.right)
+    ax.set_ylim(layout.bottom, layout.top)
+    # adjustable="box": keep these limits and shrink the axes box instead.
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_axis_off()
+    return ax
 
+
+def _checked_bodies(list_of_vertex_arrays, faces, joints_list, parents, titles):
+    """:func:`plot_bodies`' inputs checked: (bodies, faces, joints_list, parents, titles)."""
     if isinstance(list_of_vertex_arrays, np.ndarray) and list_of_vertex_arrays.ndim == 2:
         list_of_vertex_arrays = [list_of_vertex_arrays]
-    bodies = [_check_points(f"vertices[{i}]", v) for i, v in enumerate(list_of_vertex_arrays)]
+    bodies = [as_points(v, f"vertices[{i}]") for i, v in enumerate(list_of_vertex_arrays)]
     if not bodies:
-        raise ValueError("list_of_vertex_arrays should contain at least one body, got none")
+        raise BadInputError("list_of_vertex_arrays should contain at least one body, got none")
     n_verts = bodies[0].shape[0]
     for i, v in enumerate(bodies):
         if v.shape[0] != n_verts:
-            raise ValueError(
-                f"all bodies should share the same faces and vertex count; body 0 has "
-                f"{n_verts} vertices, body {i} has {v.shape[0]}"
-            )
-    faces = _check_faces(faces, n_verts)
-
+            raise BadInputError(f"all bodies should share the same faces and vertex count; body 0 "
+                                f"has {n_verts} vertices, body {i} has {v.shape[0]}")
+    faces = as_faces(faces, n_verts)
     n = len(bodies)
     if joints_list is not None:
         if isinstance(joints_list, np.ndarray) and joints_list.ndim == 2:
             joints_list = [joints_list]
         if len(joints_list) != n:
-            raise ValueError(
-                f"joints_list should have one entry per body ({n}), got {len(joints_list)}"
-            )
+            raise BadInputError(f"joints_list should have one entry per body ({n}), got {len(joints_list)}")
         if parents is None:
-            raise ValueError("parents is required when joints_list is given")
-        joints_list = [None if j is None else _check_points(f"joints_list[{i}]", j)
+            raise BadInputError("parents is required when joints_list is given")
+        joints_list = [None if j is None else as_points(j, f"joints_list[{i}]")
                        for i, j in enumerate(joints_list)]
         shapes = {j.shape[0] for j in joints_list if j is not None}
         if len(shapes) > 1:
-            raise ValueError(f"all skeletons should have the same joint count, got {sorted(shapes)}")
-        parents = _check_parents(parents, shapes.pop()) if shapes else None
+            raise BadInputError(f"all skeletons should have the same joint count, got {sorted(shapes)}")
+        parents = as_parents(parents, shapes.pop()) if shapes else None
     if titles is not None:
         titles = list(titles)
         if len(titles) != n:
-            raise ValueError(f"titles should have one entry per body ({n}), got {len(titles)}")
+            raise BadInputError(f"titles should have one entry per body ({n}), got {len(titles)}")
+    return bodies, faces, joints_list, parents, titles
 
-    # Slot layout: equal-width slots wide enough for the widest body.
+
+@dataclass(frozen=True)
+class _Layout:
+    """Equal-width slots side by side, wide enough for the widest body; the bodies keep their
+    own heights. ``left``, ``right``, ``bottom``, ``top``: the axes limits."""
+
+    slot: float
+    centres: tuple
+    ymax: float
+    span: float
+    left: float
+    right: float
+    bottom: float
+    top: float
+
+    @classmethod
+    def of(cls, bodies, basis, *, titled: bool) -> "_Layout":
+        right, up, _ = basis
+        xs = [v @ right for v in bodies]
+        ys = [v @ up for v in bodies]
+        widths = [x.max() - x.min() for x in xs]
+        heights = [y.max() - y.min() for y in ys]
+        slot = max(max(widths), 0.35 * max(heights), 1e-6) * 1.15
+        ymin = min(y.min() for y in ys)
+        ymax = max(y.max() for y in ys)
+        span = max(ymax - ymin, 1e-6)
+        return cls(slot=slot, centres=tuple(0.5 * (x.max() + x.min()) for x in xs), ymax=ymax,
+                   span=span, left=-0.5 * slot, right=(len(bodies) - 0.5) * slot,
+                   bottom=ymin - 0.03 * span, top=ymax + (0.10 if titled else 0.03) * span)
+
+    def offset(self, i: int) -> float:
+        """Horizontal shift that centres body ``i`` in its slot."""
+        return i * self.slot - self.centres[i]
+
+
+def _draw_body(ax, v, faces, basis, offset):
+    """One body's shaded triangles, shifted right by ``offset``."""
+    from matplotlib.collections import PolyCollection
+
+    polys, rgb, _ = _shaded_triangles(v, faces, basis)
+    polys = polys.copy()
+    polys[..., 0] += offset
+    ax.add_collection(PolyCollection(
+        polys,
+        facecolors=rgb,
+        edgecolors="none",
+        linewidths=0.0,
+        antialiased=False,  # no hairline seams between adjacent triangles
+        rasterized=True,  # keeps vector (PDF/SVG) output small
+        zorder=1,
+    ), autolim=False)
+
+
+def _draw_skeleton(ax, j, parents, basis, offset):
+    """One skeleton's bones (lines) and joints (dots), shifted right by ``offset``."""
+    from matplotlib.collections import LineCollection
+
     right, up, _ = basis
-    xs = [v @ right for v in bodies]
-    ys = [v @ up for v in bodies]
-    widths = [x.max() - x.min() for x in xs]
-    heights = [y.max() - y.min() for y in ys]
-    slot = max(max(widths), 0.35 * max(heights), 1e-6) * 1.15
-    ymin = min(y.min() for y in ys)
-    ymax = max(y.max() for y in ys)
-    span = max(ymax - ymin, 1e-6)
-    bottom = ymin - 0.03 * span
-    top = ymax + (0.10 if titles is not None else 0.03) * span
-    left, right_edge = -0.5 * slot, (n - 0.5) * slot
-
-    ax = _resolve_axes(ax_or_fig, (right_edge - left) / (top - bottom))
-
-    for i, v in enumerate(bodies):
-        offset = i * slot - 0.5 * (xs[i].max() + xs[i].min())
-        polys, rgb, proj = _shaded_triangles(v, faces, basis)
-        polys = polys.copy()
-        polys[..., 0] += offset
-        coll = PolyCollection(
-            polys,
-            facecolors=rgb,
-            edgecolors="none",
-            linewidths=0.0,
-            antialiased=False,  # no hairline seams between adjacent triangles
-            rasterized=True,  # keeps vector (PDF/SVG) output small
-            zorder=1,
-        )
-        ax.add_collection(coll, autolim=False)
-
-        if joints_list is not None and joints_list[i] is not None:
-            j = joints_list[i]
-            jp = np.stack([j @ right + offset, j @ up], axis=1)
-            child = np.nonzero(parents >= 0)[0]
-            if child.size:
-                segs = np.stack([jp[parents[child]], jp[child]], axis=1)
-                ax.add_collection(
-                    LineCollection(segs, colors=_SKELETON_COLOR, linewidths=1.5, zorder=3),
-                    autolim=False,
-                )
-            ax.scatter(jp[:, 0], jp[:, 1], s=9, c=_SKELETON_COLOR, zorder=4,
-                       edgecolors="white", linewidths=0.4)
-
-        if titles is not None:
-            ax.text(i * slot, ymax + 0.025 * span, str(titles[i]),
-                    ha="center", va="bottom", fontsize=9)
-
-    ax.set_xlim(left, right_edge)
-    ax.set_ylim(bottom, top)
-    # adjustable="box": keep these limits and shrink the axes box instead.
-    ax.set_aspect("equal", adjustable="box")
-    ax.set_axis_off()
-    return ax
+    jp = np.stack([j @ right + offset, j @ up], axis=1)
+    child = np.nonzero(parents >= 0)[0]
+    if child.size:
+        segs = np.stack([jp[parents[child]], jp[child]], axis=1)
+        ax.add_collection(LineCollection(segs, colors=_SKELETON_COLOR, linewidths=1.5, zorder=3),
+                          autolim=False)
+    ax.scatter(jp[:, 0], jp[:, 1], s=9, c=_SKELETON_COLOR, zorder=4,
+               edgecolors="white", linewidths=0.4)
 
 
 def save_figure(fig, path, **savefig_kwargs) -> str:
