@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from scapekit.errors import BadInputError
-from scapekit.rig import barycentric_weights, bone_heat_weights
+from scapekit.rig import BoneHeatSolver, barycentric_weights, bone_heat_weights
 from scapekit.rig.boneheat import SOURCE_FALLBACK, SOURCE_HEATED, segment_distances
 
 
@@ -173,3 +173,37 @@ def test_bone_heat_rejects_bad_input(tube):
     with pytest.raises(BadInputError, match="model_weights"):
         bone_heat_weights(V, F, heads, tails, model_vertices=V, model_faces=F,
                           model_weights=np.ones((len(V), 3)))
+
+
+def test_solver_prepared_once_gives_the_one_shot_weights_for_each_skeleton(tube):
+    """BoneHeatSolver(V, F).solve(...) is bone_heat_weights(V, F, ...), skeleton after skeleton,
+    and the split point follows the joint."""
+    V, F, heads, tails = tube
+    solver = BoneHeatSolver(V, F)
+    assert solver.n_islands == 1 and solver.n_degenerate_faces == 0
+    for joint in (-0.2, 0.0, 0.25):
+        moved_heads, moved_tails = heads.copy(), tails.copy()
+        moved_heads[1, 2] = moved_tails[0, 2] = joint
+        for options in ({}, {"heat_constant": 4.0}, {"deform": [False, True]}):
+            solved = solver.solve(moved_heads, moved_tails, **options)
+            once = bone_heat_weights(V, F, moved_heads, moved_tails, **options)
+            assert np.array_equal(solved.weights, once.weights)
+            assert np.array_equal(solved.source, once.source)
+            assert np.array_equal(solved.nearest_bone, once.nearest_bone)
+        weights = solver.solve(moved_heads, moved_tails).weights
+        _check_valid(weights, len(V), 2)
+        half = np.abs(weights[:, 0] - 0.5) < 0.1  # the blend zone sits at the joint
+        assert abs(np.median(V[half, 2]) - joint) < 0.03
+
+
+def test_solver_rejects_bad_input(tube):
+    V, F, heads, tails = tube
+    with pytest.raises(BadInputError, match="faces"):
+        BoneHeatSolver(V, F + len(V))
+    with pytest.raises(BadInputError, match="factorization"):
+        BoneHeatSolver(V, F, factorization="qr")
+    solver = BoneHeatSolver(V, F)
+    with pytest.raises(BadInputError, match="heat_constant"):
+        solver.solve(heads, tails, heat_constant=0.0)
+    with pytest.raises(BadInputError, match="same shape"):
+        solver.solve(heads, tails[:1])

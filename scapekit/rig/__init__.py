@@ -5,6 +5,7 @@ interpolation (eq. 7), with the barycentric projection (Fig. 6, left) as baselin
 fallback for scan islands that the model does not touch.
 """
 
+from .boneheat import BoneHeatSolver as BoneHeatSolver
 from .boneheat import bone_heat_weights as bone_heat_weights
 from .harmonic import HarmonicSolver as HarmonicSolver
 from .harmonic import HarmonicWeights as HarmonicWeights

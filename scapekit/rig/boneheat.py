@@ -19,6 +19,12 @@ vertex areas ``M``, ``Δ = −M⁻¹ L``, and the system is solved in its symmet
 one sparse Cholesky factorisation for every bone (the bones are the columns of one
 right-hand side). The temperatures are clipped to [0, 1] and each row normalised.
 
+Two ways to call it, as :class:`~scapekit.rig.HarmonicSolver` / :func:`~scapekit.rig.harmonic_weights`:
+:class:`BoneHeatSolver` prepares the scan once (usable triangles, Laplacian, vertex areas,
+islands, the ray-casting tree) and :meth:`BoneHeatSolver.solve` weights it for a skeleton
+(visibility, heat, one factorisation), so several skeletons or heat constants on one scan share
+the preparation; :func:`bone_heat_weights` builds the solver and solves once.
+
 Visibility is one segment cast per (vertex, candidate bone) against the scan's own triangles
 (libigl's AABB tree): the nearest ``n_candidates`` bones are tried in order of distance, and
 the first one whose segment is clear wins. The segment starts ``tolerance`` inside the
@@ -43,12 +49,13 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .._checks import as_choice, as_faces, as_points, as_positive, as_weights
 from ..errors import BadInputError
-from ..geometry import cotangent_laplacian, vertex_areas
-from ..geometry.sparse_solve import MASS_REGULARIZATION, spd_solver, usable_faces
-from .transfer import _faces, _points, _weights, barycentric_weights, normalize_rows
+from ..geometry import cotangent_laplacian, spd_solver, usable_faces, vertex_areas
+from ..geometry.sparse_solve import MASS_REGULARIZATION
+from .transfer import barycentric_weights, normalize_rows
 
-__all__ = ["BoneHeatWeights", "bone_heat_weights", "segment_distances"]
+__all__ = ["BoneHeatSolver", "BoneHeatWeights", "bone_heat_weights", "segment_distances"]
 
 #: relative distance within which two bones count as equally near (Blender's DISTANCE_EPSILON).
 TIE_EPSILON = 1e-4
@@ -121,16 +128,16 @@ class BoneHeatWeights:
     report: dict = field(default_factory=dict)
 
 
-def _visible_sources(vertices, faces, distance, t, heads, tails, *, n_candidates, tolerance):
-    """p (n, n_bones) heat-source shares and d (n,) distance to the nearest visible bone."""
-    import igl
+def _visible_sources(tree, vertices, faces, distance, t, heads, tails, *, n_candidates,
+                     tolerance):
+    """p (n, n_bones) heat-source shares and d (n,) distance to the nearest visible bone.
 
+    ``tree`` is libigl's AABB tree of (``vertices``, ``faces``).
+    """
     n, n_bones = distance.shape
     k = int(min(n_candidates, n_bones))
     order = np.argsort(distance, axis=1)[:, :k]
     rows = np.arange(n)
-    tree = igl.AABB()
-    tree.init(vertices, faces)
     best = np.full(n, np.inf)
     p = np.zeros((n, n_bones))
     n_rays = 0
@@ -163,40 +170,213 @@ def _visible_sources(vertices, faces, distance, t, heads, tails, *, n_candidates
     return p, best, n_rays
 
 
+class BoneHeatSolver:
+    """Bone-heat skin weights on one scan, prepared once (Baran & Popović 2007).
+
+    Builds what depends on the scan alone: the usable triangles, the cotangent Laplacian
+    ``L``, the barycentric vertex areas ``M``, the islands (connected components of usable
+    triangles) and libigl's AABB tree for the visibility segments. :meth:`solve` then weights
+    the scan for a skeleton: visibility, heat ``H``, one factorisation of ``L + M H``.
+
+    Parameters
+    ----------
+    vertices : (n_scan_verts, 3) float array
+        The scan, metres (any frame the bones will be in).
+    faces : (n_scan_faces, 3) int array
+        Its triangles. Islands, non-manifold edges and zero-area triangles are allowed.
+    tolerance : float, optional
+        Metres each visibility segment is shortened by at both ends (default 0.2% of the
+        scan's bounding-box diagonal, ~4 mm on a body: above scanner noise).
+    factorization : {"auto", "cholespy", "splu"}
+        See :class:`scapekit.rig.HarmonicSolver`.
+
+    Attributes
+    ----------
+    n_islands : int
+    n_degenerate_faces : int
+    setup_seconds : float
+
+    Examples
+    --------
+    One tube, two skeletons: the split point follows the joint.
+
+    >>> import numpy as np, trimesh
+    >>> tube = trimesh.creation.cylinder(radius=0.05, height=1.0, sections=24)
+    >>> tube = tube.subdivide().subdivide()
+    >>> solver = BoneHeatSolver(tube.vertices, tube.faces)
+    >>> z = tube.vertices[:, 2]
+    >>> for joint in (-0.2, 0.2):
+    ...     heads = np.array([[0, 0, -0.5], [0, 0, joint]]); tails = np.array([[0, 0, joint], [0, 0, 0.5]])
+    ...     w = solver.solve(heads, tails).weights
+    ...     print(round(float(z[np.argmin(np.abs(w[:, 0] - 0.5))]), 1))
+    -0.2
+    0.2
+    """
+
+    def __init__(self, vertices, faces, *, tolerance=None, factorization="auto"):
+        import igl
+
+        tic = time.perf_counter()
+        self.vertices = as_points(vertices, "vertices", axis="n_scan_verts")
+        self.faces = as_faces(faces, len(self.vertices))
+        self.factorization = as_choice(factorization, ("auto", "cholespy", "splu"), "factorization")
+        self.tolerance = (2e-3 * float(np.linalg.norm(np.ptp(self.vertices, axis=0)))
+                          if tolerance is None else as_positive(tolerance, "tolerance"))
+        good = usable_faces(self.vertices, self.faces)
+        self.n_degenerate_faces = int((~good).sum())
+        self.kept = self.faces[good]
+        self.mass = vertex_areas(self.vertices, self.kept)
+        self.laplacian = cotangent_laplacian(self.vertices, self.kept)
+        n, kept = len(self.vertices), self.kept
+        rows = np.concatenate([kept[:, 0], kept[:, 1], kept[:, 2]])
+        cols = np.concatenate([kept[:, 1], kept[:, 2], kept[:, 0]])
+        graph = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+        self.n_islands, self.labels = connected_components(graph, directed=False)
+        self.tree = igl.AABB()
+        self.tree.init(self.vertices, kept)
+        self.setup_seconds = time.perf_counter() - tic
+
+    def solve(self, heads, tails, *, deform=None, heat_constant=1.0, n_candidates=8,
+              model_vertices=None, model_faces=None, model_weights=None):
+        """Bone-heat weights of the scan for one skeleton.
+
+        Parameters
+        ----------
+        heads, tails : (n_joints, 3) float arrays
+            Bone segments (``Rig.joints`` are the heads), in the scan's frame.
+        deform : (n_joints,) bool array, optional
+            Bones that take weight (default all); the others (a skinless root) get zero
+            columns and are not heat sources.
+        heat_constant : float
+            c of H_vv = c / d(v)²; 1 in Pinocchio and Blender. Larger makes weights follow the
+            nearest bone more closely (sharper joints).
+        n_candidates : int
+            Nearest bones tried, in order, for visibility at each vertex.
+        model_vertices, model_faces, model_weights : arrays, optional
+            The fitted model M' and its skin weights (n_verts, n_joints): the barycentric
+            fallback for components that see no bone. Without them such a component gets all
+            its weight on its nearest bone.
+
+        Returns
+        -------
+        BoneHeatWeights
+            ``report["seconds"]`` counts this solve only (``setup_seconds`` the preparation).
+        """
+        t_start = time.perf_counter()
+        heads, tails, deform = self._skeleton(heads, tails, deform)
+        heat_constant = as_positive(heat_constant, "heat_constant")
+        fallback_model = self._fallback_model(model_vertices, model_faces, model_weights, len(heads))
+        vertices, n, bones = self.vertices, len(self.vertices), np.flatnonzero(deform)
+
+        tic = time.perf_counter()
+        distance, t = segment_distances(vertices, heads[bones], tails[bones])
+        p, best, n_rays = _visible_sources(self.tree, vertices, self.kept, distance, t,
+                                           heads[bones], tails[bones], n_candidates=n_candidates,
+                                           tolerance=self.tolerance)
+        visibility_seconds = time.perf_counter() - tic
+        visible = np.isfinite(best)
+        heat = np.zeros(n)
+        heat[visible] = heat_constant / np.maximum(best[visible], 1e-4) ** 2  # Blender's 0.1 mm floor
+        heated = visible & (self.mass > 0)
+        has_heat = np.zeros(self.n_islands, bool)
+        has_heat[self.labels[heated]] = True
+        tic = time.perf_counter()
+        temperature, factor_seconds, used = self._temperature(heat, p, has_heat)
+        solve_seconds = time.perf_counter() - tic
+
+        weights = np.zeros((n, len(heads)))
+        weights[:, bones] = normalize_rows(temperature)
+        source = np.where(heated, SOURCE_HEATED, SOURCE_DIFFUSED).astype(np.int8)
+        fallback = weights.sum(axis=1) <= 0
+        if fallback.any():
+            weights[fallback] = self._fallback_weights(fallback, fallback_model, bones, len(heads),
+                                                        distance)
+            source[fallback] = SOURCE_FALLBACK
+        nearest = np.full(n, -1)
+        nearest[visible] = bones[np.argmax(p[visible], axis=1)]
+        report = {
+            "n_visible": int(visible.sum()), "n_rays": n_rays, "n_islands": int(self.n_islands),
+            "n_islands_without_heat": int((~has_heat).sum()), "n_fallback": int(fallback.sum()),
+            "n_degenerate_faces": self.n_degenerate_faces, "factorization": used,
+            "visibility_seconds": visibility_seconds, "factor_seconds": factor_seconds,
+            "solve_seconds": solve_seconds, "seconds": time.perf_counter() - t_start,
+        }
+        return BoneHeatWeights(weights=weights, nearest_bone=nearest, heat=heat, source=source,
+                               report=report)
+
+    def _skeleton(self, heads, tails, deform):
+        """Checked ``(heads, tails, deform)``."""
+        heads = as_points(heads, "heads", axis="n_joints")
+        tails = as_points(tails, "tails", axis="n_joints")
+        if heads.shape != tails.shape:
+            raise BadInputError(f"heads and tails should have the same shape, got {heads.shape} "
+                                f"and {tails.shape}")
+        n_joints = len(heads)
+        deform = np.ones(n_joints, bool) if deform is None else np.asarray(deform, bool).ravel()
+        if deform.shape != (n_joints,) or not deform.any():
+            raise BadInputError(f"deform should be a ({n_joints},) bool array with some bone True")
+        return heads, tails, deform
+
+    @staticmethod
+    def _fallback_model(model_vertices, model_faces, model_weights, n_joints):
+        """The fitted model for the barycentric fallback, checked, or None."""
+        if model_vertices is None:
+            return None
+        model_vertices = as_points(model_vertices, "model_vertices", axis="n_verts")
+        model_faces = as_faces(model_faces, len(model_vertices), "model_faces")
+        model_weights = as_weights(model_weights, len(model_vertices), "model_weights",
+                                   n_joints=n_joints)
+        return model_vertices, model_faces, model_weights
+
+    def _temperature(self, heat, p, has_heat):
+        """Solve (L + M H) w = M H p on the islands with heat: (n, n_bones) temperatures,
+        factorisation seconds, what factorised."""
+        mass, L = self.mass, self.laplacian
+        temperature = np.zeros(p.shape)
+        solvable = np.flatnonzero(has_heat[self.labels] & (mass > 0))
+        if not len(solvable):
+            return temperature, 0.0, "none"
+        tic = time.perf_counter()
+        delta = MASS_REGULARIZATION * np.abs(L.diagonal()[mass > 0]).mean() / mass[mass > 0].mean()
+        A = (L + sp.diags(mass * heat + delta * mass)).tocsr()[solvable][:, solvable].tocsc()
+        solve, used = spd_solver(A, self.factorization)
+        factor_seconds = time.perf_counter() - tic
+        rhs = (mass * heat)[solvable, None] * p[solvable]
+        temperature[solvable] = solve(np.ascontiguousarray(rhs))
+        return temperature, factor_seconds, used
+
+    def _fallback_weights(self, fallback, fallback_model, bones, n_joints, distance):
+        """Weights of the vertices no heat reached: barycentric from the fitted model, else
+        all on the nearest deforming bone."""
+        if fallback_model is not None:
+            return barycentric_weights(self.vertices[fallback], *fallback_model)
+        out = np.zeros((int(fallback.sum()), n_joints))
+        out[np.arange(len(out)), bones[np.argmin(distance[fallback], axis=1)]] = 1.0
+        return out
+
+
 def bone_heat_weights(vertices, faces, heads, tails, *, deform=None, heat_constant=1.0,
                       n_candidates=8, tolerance=None, model_vertices=None, model_faces=None,
                       model_weights=None, factorization="auto"):
     """Skin weights by bone heat (Baran & Popović 2007; Blender's "automatic weights").
 
+    ``BoneHeatSolver(vertices, faces, tolerance=..., factorization=...).solve(heads, tails,
+    ...)``; build the solver yourself to weight one scan for several skeletons.
+
     Parameters
     ----------
     vertices : (n_scan_verts, 3) float array
-        The scan, metres (any frame the bones are in).
     faces : (n_scan_faces, 3) int array
-        Its triangles. Islands, non-manifold edges and zero-area triangles are allowed.
     heads, tails : (n_joints, 3) float arrays
-        Bone segments (``Rig.joints`` are the heads).
-    deform : (n_joints,) bool array, optional
-        Bones that take weight (default all); the others (a skinless root) get zero columns
-        and are not heat sources.
-    heat_constant : float
-        c of H_vv = c / d(v)²; 1 in Pinocchio and Blender. Larger makes weights follow the
-        nearest bone more closely (sharper joints).
-    n_candidates : int
-        Nearest bones tried, in order, for visibility at each vertex.
-    tolerance : float, optional
-        Metres each visibility segment is shortened by at both ends (default 0.2% of the
-        scan's bounding-box diagonal, ~4 mm on a body: above scanner noise).
-    model_vertices, model_faces, model_weights : arrays, optional
-        The fitted model M' and its skin weights (n_verts, n_joints): the barycentric
-        fallback for components that see no bone. Without them such a component gets all its
-        weight on its nearest bone.
-    factorization : {"auto", "cholespy", "splu"}
-        See :class:`scapekit.rig.HarmonicSolver`.
+    deform, heat_constant, n_candidates, model_vertices, model_faces, model_weights
+        As :meth:`BoneHeatSolver.solve` takes them.
+    tolerance, factorization
+        As :class:`BoneHeatSolver` takes them.
 
     Returns
     -------
     BoneHeatWeights
+        ``report["seconds"]`` counts everything, preparation included.
 
     Examples
     --------
@@ -213,91 +393,9 @@ def bone_heat_weights(vertices, faces, heads, tails, *, deform=None, heat_consta
     True
     """
     t_start = time.perf_counter()
-    vertices = _points(vertices, "vertices", "n_scan_verts")
-    faces = _faces(faces, len(vertices))
-    heads = _points(heads, "heads", "n_joints")
-    tails = _points(tails, "tails", "n_joints")
-    if heads.shape != tails.shape:
-        raise BadInputError(f"heads and tails should have the same shape, got {heads.shape} and {tails.shape}")
-    n, n_joints = len(vertices), len(heads)
-    deform = np.ones(n_joints, bool) if deform is None else np.asarray(deform, bool).ravel()
-    if deform.shape != (n_joints,) or not deform.any():
-        raise BadInputError(f"deform should be a ({n_joints},) bool array with some bone True")
-    if heat_constant <= 0:
-        raise BadInputError(f"heat_constant should be positive, got {heat_constant}")
-    fallback_model = model_vertices is not None
-    if fallback_model:
-        model_vertices = _points(model_vertices, "model_vertices", "n_verts")
-        model_faces = _faces(model_faces, len(model_vertices), "model_faces")
-        model_weights = _weights(model_weights, len(model_vertices))
-        if model_weights.shape[1] != n_joints:
-            raise BadInputError(f"model_weights should have {n_joints} columns (one per bone), "
-                                f"got {model_weights.shape[1]}")
-    if tolerance is None:
-        tolerance = 2e-3 * float(np.linalg.norm(np.ptp(vertices, axis=0)))
-
-    good = usable_faces(vertices, faces)
-    kept = faces[good]
-    bones = np.flatnonzero(deform)
-
-    tic = time.perf_counter()
-    distance, t = segment_distances(vertices, heads[bones], tails[bones])
-    p, best, n_rays = _visible_sources(vertices, kept, distance, t, heads[bones], tails[bones],
-                                       n_candidates=n_candidates, tolerance=tolerance)
-    visibility_seconds = time.perf_counter() - tic
-    visible = np.isfinite(best)
-    heat = np.zeros(n)
-    heat[visible] = heat_constant / np.maximum(best[visible], 1e-4) ** 2  # Blender's 0.1 mm floor
-    mass = vertex_areas(vertices, kept)
-    heated = visible & (mass > 0)
-
-    rows = np.concatenate([kept[:, 0], kept[:, 1], kept[:, 2]])
-    cols = np.concatenate([kept[:, 1], kept[:, 2], kept[:, 0]])
-    graph = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    n_islands, labels = connected_components(graph, directed=False)
-    has_heat = np.zeros(n_islands, bool)
-    has_heat[labels[heated]] = True
-    solvable = np.flatnonzero(has_heat[labels] & (mass > 0))
-
-    tic = time.perf_counter()
-    factor_seconds, used = 0.0, "none"
-    temperature = np.zeros((n, len(bones)))
-    if len(solvable):
-        L = cotangent_laplacian(vertices, kept)
-        delta = MASS_REGULARIZATION * np.abs(L.diagonal()[mass > 0]).mean() / mass[mass > 0].mean()
-        A = (L + sp.diags(mass * heat + delta * mass)).tocsr()[solvable][:, solvable].tocsc()
-        solve, used = spd_solver(A, factorization)
-        factor_seconds = time.perf_counter() - tic
-        rhs = (mass * heat)[solvable, None] * p[solvable]
-        temperature[solvable] = solve(np.ascontiguousarray(rhs))
-    solve_seconds = time.perf_counter() - tic
-
-    weights = np.zeros((n, n_joints))
-    weights[:, bones] = normalize_rows(temperature)
-    source = np.where(heated, SOURCE_HEATED, SOURCE_DIFFUSED).astype(np.int8)
-    fallback = weights.sum(axis=1) <= 0
-    if fallback.any():
-        if fallback_model:
-            weights[fallback] = barycentric_weights(vertices[fallback], model_vertices, model_faces,
-                                                    model_weights)
-        else:
-            weights[fallback] = 0.0
-            weights[np.flatnonzero(fallback), bones[np.argmin(distance[fallback], axis=1)]] = 1.0
-        source[fallback] = SOURCE_FALLBACK
-    nearest = np.full(n, -1)
-    nearest[visible] = bones[np.argmax(p[visible], axis=1)]
-    report = {
-        "n_visible": int(visible.sum()),
-        "n_rays": n_rays,
-        "n_islands": int(n_islands),
-        "n_islands_without_heat": int((~has_heat).sum()),
-        "n_fallback": int(fallback.sum()),
-        "n_degenerate_faces": int((~good).sum()),
-        "factorization": used,
-        "visibility_seconds": visibility_seconds,
-        "factor_seconds": factor_seconds,
-        "solve_seconds": solve_seconds,
-        "seconds": time.perf_counter() - t_start,
-    }
-    return BoneHeatWeights(weights=weights, nearest_bone=nearest, heat=heat, source=source,
-                           report=report)
+    solver = BoneHeatSolver(vertices, faces, tolerance=tolerance, factorization=factorization)
+    result = solver.solve(heads, tails, deform=deform, heat_constant=heat_constant,
+                          n_candidates=n_candidates, model_vertices=model_vertices,
+                          model_faces=model_faces, model_weights=model_weights)
+    result.report["seconds"] = time.perf_counter() - t_start
+    return result
