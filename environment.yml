@@ -22,6 +22,7 @@ dependencies:
   - nbclient=0.11.0
   - ipykernel=7.4.0
   - pytest=9.2.0
+  - hypothesis=6.170.15
   - dask=2026.11.0
   - distributed=2026.11.0
   - pillow=13.0.0

@@ -39,6 +39,7 @@ the ranges do not overlap, so at most one fits. Children under 1.0 m need ``unit
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -262,18 +263,25 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
 
     file_type = _check_file(path)
     _check_declared_faces(path, file_type, max_faces)
-    mesh = _read(path, file_type)
-    is_point_cloud = not hasattr(mesh, "faces")
-    points = np.asarray(mesh.vertices, dtype=np.float64)
-    faces = (np.zeros((0, 3), dtype=np.int64) if is_point_cloud
-             else np.array(mesh.faces, dtype=np.int64).reshape(-1, 3))  # a copy: mesh stays as read
+    with _parser_failures(path, file_type):  # trimesh's readers, and the arrays they compute lazily
+        mesh = _read(path, file_type)
+        is_point_cloud = not hasattr(mesh, "faces")
+        points = np.asarray(mesh.vertices, dtype=np.float64)
+        faces = (np.zeros((0, 3), dtype=np.int64) if is_point_cloud
+                 else np.array(mesh.faces, dtype=np.int64))  # a copy: mesh stays as read
+        uvs, colors, texture = _visual_arrays(mesh, len(points))
     _check_geometry(path, points, faces, is_point_cloud, max_faces)
-
-    uvs, colors, texture = _visual_arrays(mesh, len(points))
+    uvs, texture, texture_warnings = _usable_texture(path, uvs, texture)
     welded = _weld(points)
     # STL has one vertex per corner, a textured mesh one per UV at seams: duplicates by design
     surface, cross, warnings = _surface(path, points, faces, welded,
                                         warn_duplicates=file_type != "stl" and uvs is None)
+    warnings.extend(texture_warnings)
+    if not is_point_cloud and len(surface) < MIN_FACES:
+        raise BadInputError(
+            f"{path}: only {len(surface)} of its {len(faces)} triangles have an area (the others "
+            "are flat or repeats); that is no body surface: the file is corrupt, export the scan again"
+        )
     if is_point_cloud:
         warnings.append(f"{path}: holds points and no faces: it can be fitted (without normals) "
                         "but not rigged or reshaped")
@@ -436,40 +444,65 @@ def _read(path: Path, file_type: str):
     """The file's geometry as one trimesh Trimesh or PointCloud (scene transforms applied)."""
     import trimesh
 
-    kind = file_type.upper() if file_type != "gltf" else "glTF"
     try:
         handle = open(path, "rb")  # read-only; the resolver finds .mtl, textures, .bin
     except OSError as exc:
         raise BadInputError(
             f"{path}: cannot be opened ({exc.strerror}); check its permissions"
         ) from None
+    with handle:
+        scene = trimesh.load_scene(handle, file_type=file_type, process=False,
+                                   resolver=trimesh.resolvers.FilePathResolver(str(path)))
+    nodes = scene.graph.nodes_geometry
+    if len(nodes) == 1:
+        transform, name = scene.graph[nodes[0]]
+        geometry = scene.geometry[name]
+        parts = [geometry] if np.allclose(transform, np.eye(4)) else scene.dump()
+    else:
+        parts = scene.dump()
+    meshes = [g for g in parts if isinstance(g, trimesh.Trimesh) and len(g.faces)]
+    clouds = [g for g in parts if isinstance(g, trimesh.PointCloud) and len(g.vertices)]
+    if len(meshes) > 1:
+        return trimesh.util.concatenate(meshes)
+    if meshes:
+        return meshes[0]
+    if len(clouds) > 1:
+        colored = all(c.visual.kind == "vertex" for c in clouds)
+        colors = np.vstack([c.colors for c in clouds]) if colored else None
+        return trimesh.PointCloud(np.vstack([c.vertices for c in clouds]), colors=colors)
+    if clouds:
+        return clouds[0]
+    if len(parts) == 1 and isinstance(parts[0], trimesh.Trimesh) and len(parts[0].vertices):
+        only = parts[0]  # a mesh whose face list is empty: its vertices are a point cloud
+        colors = only.visual.vertex_colors if only.visual.kind == "vertex" else None
+        return trimesh.PointCloud(only.vertices, colors=colors)
+    kind = _KIND[file_type]
+    raise BadInputError(
+        f"{path}: no vertices could be read; the file may be truncated, empty of geometry or "
+        f"not really {kind}; export the scan again"
+    )
+
+
+@contextlib.contextmanager
+def _parser_failures(path: Path, file_type: str):
+    """Turn whatever a reader raises on bad data into one :class:`BadInputError` naming the file.
+
+    The one place a parser's failure becomes the user's error: trimesh's readers (and the
+    arrays a trimesh geometry computes on first use) raise ``ValueError``, ``IndexError``,
+    ``KeyError``, ``struct.error``, NumPy casting errors ... on truncated or damaged files. What
+    they return is then checked by :func:`_check_geometry`; the loader's own analysis, which
+    runs on checked arrays, is not covered (a failure there is scapekit's bug, not the file's).
+    """
+    kind = _KIND[file_type]
     try:
-        with handle:
-            scene = trimesh.load_scene(handle, file_type=file_type, process=False,
-                                       resolver=trimesh.resolvers.FilePathResolver(str(path)))
-        nodes = scene.graph.nodes_geometry
-        if len(nodes) == 1:
-            transform, name = scene.graph[nodes[0]]
-            geometry = scene.geometry[name]
-            parts = [geometry] if np.allclose(transform, np.eye(4)) else scene.dump()
-        else:
-            parts = scene.dump()
-        meshes = [g for g in parts if isinstance(g, trimesh.Trimesh) and len(g.faces)]
-        clouds = [g for g in parts if isinstance(g, trimesh.PointCloud) and len(g.vertices)]
-        if len(meshes) > 1:
-            return trimesh.util.concatenate(meshes)
-        if meshes:
-            return meshes[0]
-        if len(clouds) > 1:
-            colored = all(c.visual.kind == "vertex" for c in clouds)
-            colors = np.vstack([c.colors for c in clouds]) if colored else None
-            return trimesh.PointCloud(np.vstack([c.vertices for c in clouds]), colors=colors)
-        if clouds:
-            return clouds[0]
-        if len(parts) == 1 and isinstance(parts[0], trimesh.Trimesh) and len(parts[0].vertices):
-            only = parts[0]  # a mesh whose face list is empty: its vertices are a point cloud
-            colors = only.visual.vertex_colors if only.visual.kind == "vertex" else None
-            return trimesh.PointCloud(only.vertices, colors=colors)
+        yield
+    except BadInputError:
+        raise
+    except MemoryError:
+        raise BadInputError(
+            f"{path}: reading it ran out of memory (a damaged header can declare more data than the "
+            f"file holds); export the scan again, or decimate it if it really is that large"
+        ) from None
     except Exception as exc:  # trimesh's readers raise many types on bad data
         detail = " ".join(str(exc).split())[:160] or type(exc).__name__
         if isinstance(exc, IndexError) and "out of bounds" in detail:
@@ -481,13 +514,42 @@ def _read(path: Path, file_type: str):
             f"{path}: cannot be read as {kind} ({type(exc).__name__}: {detail}); the file may be "
             f"truncated or not really {kind}; export the scan again"
         ) from None
-    raise BadInputError(
-        f"{path}: no vertices could be read; the file may be truncated, empty of geometry or "
-        f"not really {kind}; export the scan again"
-    )
+
+
+def _usable_texture(path, uvs, texture):
+    """``(uvs, texture, warnings)``: texture coordinates that are not finite, and a texture
+    image that cannot be decoded (PIL decodes on first use: the export would fail on it), are
+    dropped with a warning; the scan loads untextured, as when its texture file is missing."""
+    warnings = []
+    if uvs is not None and (uvs.ndim != 2 or uvs.shape[1] != 2 or not np.isfinite(uvs).all()):
+        what = (f"{int(np.count_nonzero(~np.isfinite(uvs).all(axis=1))):,} texture coordinates are "
+                "NaN or infinite" if uvs.ndim == 2 and uvs.shape[1] == 2
+                else f"its texture coordinates are not (u, v) pairs (shape {uvs.shape})")
+        warnings.append(f"{path}: {what}; the scan is loaded without its texture (export it again "
+                        "to keep the texture)")
+        return None, None, warnings
+    if texture is not None:
+        try:
+            texture.load()
+        except Exception as exc:  # PIL's decoders raise OSError, SyntaxError, ValueError ... on bad data
+            detail = " ".join(str(exc).split())[:120] or type(exc).__name__
+            warnings.append(f"{path}: its texture image cannot be decoded ({detail}); the scan is "
+                            "loaded without its texture (export it again to keep the texture)")
+            texture = None
+    return uvs, texture, warnings
 
 
 def _check_geometry(path, points, faces, is_point_cloud, max_faces):
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise BadInputError(
+            f"{path}: its vertices are not 3D points (read as an array of shape {points.shape}); "
+            "the file is corrupt or truncated; export the scan again"
+        )
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise BadInputError(
+            f"{path}: its faces are not triangles (read as an array of shape {faces.shape}); "
+            "the file is corrupt or truncated; export the scan again"
+        )
     if len(points) == 0:
         raise BadInputError(f"{path}: holds no vertices; export the scan again")
     bad = int(np.count_nonzero(~np.isfinite(points).all(axis=1)))
@@ -516,7 +578,7 @@ def _check_geometry(path, points, faces, is_point_cloud, max_faces):
     if len(faces) > max_faces:
         raise _too_many_faces(path, len(faces), max_faces)
     if not np.ptp(points, axis=0).any():
-        raise BadInputError(f"{path}: all {len(points)} vertices are at one point; not a body scan")
+        raise BadInputError(f"{path}: all {len(points)} vertices are at one point; not a body scan; check that this is the right file")
 
 
 def _vertex_areas(points, faces, cross):
