@@ -107,7 +107,8 @@ def as_point_stack(value: Any, name: str = "vertices", *, n: int | None = None) 
                             f"dtype {arr.dtype}")
     if arr.dtype.kind != "f":
         arr = arr.astype(np.float64)
-    return _finite(arr.reshape(-1, 3), name).reshape(arr.shape)
+    _finite(arr.reshape(-1, 3), name)
+    return arr
 
 
 def _integers(arr: np.ndarray, name: str, expected: str) -> np.ndarray:

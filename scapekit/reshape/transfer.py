@@ -38,9 +38,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
+from .._checks import as_array, as_faces, as_mesh, as_points
 from ..errors import BadInputError
-from ..geometry import gradient_operator, triangle_normals, vertex_areas
-from ..geometry.sparse_solve import MASS_REGULARIZATION, spd_solver, usable_faces
+from ..geometry import (gradient_operator, spd_solver, triangle_areas, triangle_normals, usable_faces,
+                        vertex_areas)
+from ..geometry.sparse_solve import MASS_REGULARIZATION
 
 __all__ = ["DeformationTransfer", "triangle_correspondence"]
 
@@ -68,6 +70,9 @@ def triangle_correspondence(scan_vertices, scan_faces, model_vertices, model_fac
         Index into ``model_faces``, or -1 for a scan triangle farther than ``max_distance``
         from every model centroid (a plinth, dust): it is then moved rigidly.
     """
+    scan_vertices, scan_faces = as_mesh(scan_vertices, scan_faces, names=("scan_vertices", "scan_faces"))
+    model_vertices, model_faces = as_mesh(model_vertices, model_faces,
+                                          names=("model_vertices", "model_faces"))
     centroids = scan_vertices[scan_faces].mean(axis=1)
     scan_n = triangle_normals(scan_vertices, scan_faces)
     model_n = triangle_normals(model_vertices, model_faces)
@@ -117,16 +122,13 @@ class DeformationTransfer:
 
     def __init__(self, scan_vertices, scan_faces, model_vertices, model_faces, *,
                  floor_band=0.01, max_distance=MAX_DISTANCE, max_angle=MAX_ANGLE):
-        from ..rig.transfer import _faces, _points
-
-        X0 = _points(scan_vertices, "scan vertices", "n_scan_verts")
-        if len(np.asarray(scan_faces).reshape(-1)) == 0:
+        X0 = as_points(scan_vertices, "scan_vertices", axis="n_scan_verts")
+        if np.size(scan_faces) == 0:
             raise BadInputError("deformation transfer needs a scan with faces; a point cloud "
                                 "cannot be reshaped this way (mesh it first, e.g. Poisson surface "
                                 "reconstruction)")
-        F = _faces(scan_faces, len(X0), "scan faces")
-        V = _points(model_vertices, "model vertices", "n_verts")
-        FM = _faces(model_faces, len(V), "model faces")
+        F = as_faces(scan_faces, len(X0), "scan_faces")
+        V, FM = as_mesh(model_vertices, model_faces, names=("model_vertices", "model_faces"))
         tic = time.perf_counter()
         good = usable_faces(X0, F)
         F = F[good]
@@ -145,7 +147,7 @@ class DeformationTransfer:
 
         # Scan gradients Γ_s = ∇_s X₀ (3×3, rows: gradient direction, columns: coordinate).
         G = gradient_operator(X0, F)
-        area = np.linalg.norm(np.cross(X0[F[:, 1]] - X0[F[:, 0]], X0[F[:, 2]] - X0[F[:, 0]]), axis=1) / 2
+        area = triangle_areas(X0, F)
         Gamma = (G @ X0).reshape(-1, 3, 3)
         matched = match >= 0
         s = np.flatnonzero(matched)
@@ -185,7 +187,8 @@ class DeformationTransfer:
 
     def apply(self, reshaped_model_vertices):
         """The scan carried along M' → M*, (n_scan_verts, 3) metres (the full solve)."""
-        M = _check(reshaped_model_vertices, self.n_model_verts)
+        M = as_points(reshaped_model_vertices, "reshaped_model_vertices", n=self.n_model_verts,
+                      rows="the model's vertex count")
         X = self._solve(self._rhs_model @ M + self._rhs_const)
         return self._fix_floor(X, self.scan_vertices)
 
@@ -201,19 +204,11 @@ class DeformationTransfer:
         (n_scan_verts, 3) or (k, n_scan_verts, 3) float array
             ``apply(M' + ΔM) − scan`` for each, from one solve with 3k right-hand sides.
         """
-        D = np.asarray(model_displacements, dtype=np.float64)
-        single = D.ndim == 2
-        D = D[None] if single else D
-        if D.shape[1:] != (self.n_model_verts, 3):
-            raise BadInputError(f"model displacements should be (k, {self.n_model_verts}, 3), got {D.shape}")
+        single = np.ndim(model_displacements) == 2
+        D = as_array(np.asarray(model_displacements)[None] if single else model_displacements,
+                     "model_displacements", ("k", self.n_model_verts, 3))
         rhs = self._rhs_model @ np.concatenate(list(D), axis=1)                # (n_scan, 3k)
         X = self._solve(rhs).reshape(self.n_scan_verts, len(D), 3).transpose(1, 0, 2)
         X = X - X[:, self.soles].mean(axis=1, keepdims=True)
         return X[0] if single else X
 
-
-def _check(vertices, n):
-    V = np.asarray(vertices, dtype=np.float64)
-    if V.shape != (n, 3) or not np.isfinite(V).all():
-        raise BadInputError(f"reshaped model vertices should be a finite ({n}, 3) array, got {V.shape}")
-    return V
