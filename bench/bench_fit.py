@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 from _inputs import REAL, SCANS, Inputs, error_row
+from _truth import scored_joints, truth_in_scan_frame
 
 HERE = Path(__file__).resolve().parent
 
@@ -53,7 +54,7 @@ def main(argv=None) -> int:
     from scapekit.fit import FitOptions, fit_scan
     from scapekit.model import load_or_build_model
     from scapekit.scan import load_scan
-    from scapekit.synthetic import load_truth, scored_joints, truth_in_scan_frame
+    from scapekit.synthetic import load_truth
 
     model = load_or_build_model()
     scored = scored_joints(model.bone_names)

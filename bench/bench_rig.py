@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 from _inputs import SCANS, Inputs, error_row
+from _truth import scored_joints, truth_in_scan_frame
 
 HERE = Path(__file__).resolve().parent
 
@@ -141,7 +142,6 @@ def main(argv=None) -> int:
 
     from scapekit.assets import load_template
     from scapekit.model import load_or_build_model
-    from scapekit.synthetic import scored_joints
 
     model = load_or_build_model()
     template = load_template()
@@ -174,7 +174,7 @@ def bench_case(case, args, model, template, scored, poses, deform):
                               rig_scan)
     from scapekit.rig.stage import bone_tails
     from scapekit.scan import load_scan
-    from scapekit.synthetic import load_truth, truth_in_scan_frame
+    from scapekit.synthetic import load_truth
 
     scan = load_scan(args.scans / case["file"])
     saved = args.fits / f"{case['name']}.fit.npz" if args.fits else None
