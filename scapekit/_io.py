@@ -1,9 +1,10 @@
-"""Saving and loading stage values: one ``.npz`` with the arrays and a JSON header.
+"""The file layer under stage values: one ``.npz`` with the arrays and a JSON header.
 
-Stage results (a database, a morphable model, a fit ...) are frozen dataclasses. They are
-saved as a NumPy ``.npz`` holding their arrays plus a ``header`` entry: UTF-8 JSON with the
-stage name, a schema version and the scalar fields. Files are written to a temporary name in
-the destination folder and renamed, so a crash never leaves a half-written file.
+Stage results (a database, a morphable model, a fit ...) are frozen dataclasses saved through
+:class:`scapekit._stage.Stage`, which turns every field into ``.npz`` members and a ``header``
+entry (UTF-8 JSON with the stage name, a schema version and the other fields) and calls the
+functions here. Files are written to a temporary name in the destination folder and renamed,
+so a crash never leaves a half-written file.
 """
 
 from __future__ import annotations
@@ -42,12 +43,11 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     return path
 
 
-def save_npz(path: str | os.PathLike, header: dict[str, Any], arrays: dict[str, np.ndarray],
-             *, compress: bool = True) -> Path:
-    """Save arrays and a JSON header as one ``.npz`` (deterministic bytes, atomic).
+def npz_bytes(header: dict[str, Any], arrays: dict[str, np.ndarray], *, compress: bool = True) -> bytes:
+    """The bytes of an ``.npz`` holding ``arrays`` and ``header`` (JSON) as a ``header`` member.
 
-    ``compress=False`` stores the arrays as they are: a bigger file that loads several times
-    faster (the morphable model uses it, since loading it must take under a second).
+    Deterministic: members in sorted order, a fixed timestamp, the header's keys sorted, so
+    the same value gives the same bytes in any process.
     """
     method = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
     buffer = io.BytesIO()
@@ -58,11 +58,23 @@ def save_npz(path: str | os.PathLike, header: dict[str, Any], arrays: dict[str, 
     with zipfile.ZipFile(buffer, "w", compression=method) as zf:
         for key in sorted(members):
             member = io.BytesIO()
-            np.lib.format.write_array(member, np.ascontiguousarray(members[key]), allow_pickle=False)
+            array = np.asarray(members[key])  # (np.ascontiguousarray would make a 0-d array 1-d)
+            np.lib.format.write_array(member, array if array.flags.c_contiguous else np.copy(array, order="C"),
+                                      allow_pickle=False)
             info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = method
             zf.writestr(info, member.getvalue())
-    return atomic_write_bytes(path, buffer.getvalue())
+    return buffer.getvalue()
+
+
+def save_npz(path: str | os.PathLike, header: dict[str, Any], arrays: dict[str, np.ndarray],
+             *, compress: bool = True) -> Path:
+    """Save arrays and a JSON header as one ``.npz`` (deterministic bytes, atomic).
+
+    ``compress=False`` stores the arrays as they are: a bigger file that loads several times
+    faster (the morphable model uses it, since loading it must take under a second).
+    """
+    return atomic_write_bytes(path, npz_bytes(header, arrays, compress=compress))
 
 
 def _mapped_members(path: Path) -> dict[str, np.ndarray]:
@@ -118,13 +130,16 @@ def load_npz(path: str | os.PathLike, stage: str, schema_version: int, *,
         else:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise BadInputError(f"{path}: not a scapekit stage file ({exc})") from None
-    if "header" not in arrays:
-        raise BadInputError(f"{path}: not a scapekit stage file (no header)")
-    header = json.loads(bytes(arrays.pop("header")).decode())
+        header = json.loads(bytes(arrays.pop("header")).decode()) if "header" in arrays else None
+        if not isinstance(header, dict):
+            raise ValueError("no header")
+    except Exception as exc:  # noqa: BLE001 — whatever a damaged zip or .npy raises: one message
+        reason = " ".join(f"{type(exc).__name__}: {exc}".split())[:200]
+        raise BadInputError(f"{path}: not a readable scapekit stage file ({reason}); it is damaged or "
+                            "another kind of file: save or build it again") from None
     if header.get("stage") != stage:
-        raise BadInputError(f"{path}: holds a {header.get('stage')!r} stage, expected {stage!r}")
+        raise BadInputError(f"{path}: holds a {header.get('stage')!r} stage, expected {stage!r}; give a "
+                            f"{stage} file saved by scapekit")
     if header.get("schema_version") != schema_version:
         raise BadInputError(
             f"{path}: schema version {header.get('schema_version')}, this scapekit reads "

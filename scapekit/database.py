@@ -21,11 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ._io import load_npz, save_npz
+from ._stage import Stage
 from .assets import DM, Template, load_template
 from .errors import BadInputError
 
-SCHEMA_VERSION = 1
+#: 2: every field stored by :class:`scapekit._stage.Stage` (names kept tuples, no joints as None)
+SCHEMA_VERSION = 2
 
 MACRO_PARAMETERS = ("gender", "age", "muscle", "weight", "height", "proportions",
                     "african", "asian", "caucasian")
@@ -33,7 +34,7 @@ RACES = ("african", "asian", "caucasian")
 
 
 @dataclass(frozen=True)
-class BodyDatabase:
+class BodyDatabase(Stage, stage="database", schema=SCHEMA_VERSION):
     """Bodies in the template's topology.
 
     Attributes
@@ -53,6 +54,8 @@ class BodyDatabase:
     names : tuple of str
         One name per body (``synthetic-<seed>-<i>`` or the file name).
     seed : int or None
+
+    ``save(path)`` / ``BodyDatabase.load(path)`` store every field (:class:`scapekit._stage.Stage`).
     """
 
     vertices: np.ndarray
@@ -83,27 +86,6 @@ class BodyDatabase:
             parameter_names=self.parameter_names,
             names=tuple(self.names[i] for i in index),
             seed=self.seed,
-        )
-
-    def save(self, path: str | os.PathLike) -> Path:
-        header = {
-            "stage": "database", "schema_version": SCHEMA_VERSION, "skeleton": self.skeleton,
-            "parameter_names": list(self.parameter_names), "names": list(self.names),
-            "seed": self.seed,
-        }
-        arrays = {"vertices": self.vertices, "parameters": self.parameters}
-        if self.joints is not None:
-            arrays["joints"], arrays["tails"] = self.joints, self.tails
-        return save_npz(path, header, arrays)
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "BodyDatabase":
-        header, arrays = load_npz(path, "database", SCHEMA_VERSION)
-        return cls(
-            vertices=arrays["vertices"], joints=arrays.get("joints"), tails=arrays.get("tails"),
-            skeleton=header["skeleton"], parameters=arrays["parameters"],
-            parameter_names=tuple(header["parameter_names"]), names=tuple(header["names"]),
-            seed=header["seed"],
         )
 
 

@@ -1,7 +1,10 @@
+import dataclasses
+
 import numpy as np
 import pytest
 import trimesh
 
+from _stages import assert_same_stage
 from scapekit.database import (BodyDatabase, load_registered_meshes, macro_target_weights,
                                sample_parameters, synthesize_bodies, age_value, age_years)
 from scapekit.errors import BadInputError
@@ -62,9 +65,9 @@ def test_parameters_are_bounded(template):
 def test_database_save_load_round_trip(database, tmp_path):
     path = database.save(tmp_path / "db.npz")
     back = BodyDatabase.load(path)
-    assert np.array_equal(back.vertices, database.vertices)
-    assert np.array_equal(back.joints, database.joints)
-    assert back.names == database.names and back.parameter_names == database.parameter_names
+    assert_same_stage(database, back)  # every field, by value and type
+    registered = dataclasses.replace(database.subset(slice(0, 2)), joints=None, tails=None, seed=None)
+    assert_same_stage(registered, BodyDatabase.load(registered.save(tmp_path / "registered.npz")))
 
 
 def _write(path, vertices, faces):

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from _stages import assert_same_stage
 from scapekit.fit import Fit, FitOptions, fit_scan
 from scapekit.fit.stage import assess
 from scapekit.scan import load_scan
@@ -42,9 +43,7 @@ def test_a_sphere_is_not_a_body(model, sphere_path):
 def test_fit_save_load_round_trip(model, sphere_path, tmp_path):
     fit = fit_scan(load_scan(sphere_path, up="y", units="m"), model, options=QUICK)
     back = Fit.load(fit.save(tmp_path / "fit.npz"))
-    for name in Fit._ARRAYS:
-        np.testing.assert_array_equal(getattr(back, name), getattr(fit, name))
-    assert back.stats == fit.stats and back.quality == fit.quality and back.scale == fit.scale
+    assert_same_stage(fit, back)  # every field, by value and type
     np.testing.assert_allclose(back.to_scan(back.vertices), fit.to_scan(fit.vertices))
 
 
@@ -80,8 +79,7 @@ def test_rig_refuses_a_failed_fit_and_forced_rig_is_valid(model, sphere_path, tm
     assert rig.weights.min() >= 0 and np.allclose(rig.weights.sum(axis=1), 1.0, atol=1e-5)
     np.testing.assert_allclose(rig.joints_for(scan.vertices), rig.joints, atol=1e-5)
     back = Rig.load(rig.save(tmp_path / "rig.npz"))
-    np.testing.assert_array_equal(back.weights, rig.weights)
-    assert back.bone_names == rig.bone_names
+    assert_same_stage(rig, back)
 
 
 def test_cli_rig_output_checked_before_work(tmp_path, sphere_path):

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from _stages import assert_same_stage
 from scapekit.errors import BadInputError
 from scapekit.geometry import PoissonReconstruction, linear_blend_skinning
 from scapekit.model import ShapeModel, axis_angle_to_matrix, build_model
@@ -58,10 +59,11 @@ def test_corrected_joints_beat_pure_mvc_on_held_out_bodies(database, template):
 
 
 def test_save_load_round_trip(model, tmp_path):
-    back = ShapeModel.load(model.save(tmp_path / "model.npz"))
-    for name in ShapeModel._ARRAYS:
-        assert np.array_equal(getattr(back, name), getattr(model, name)), name
-    assert back.bone_names == model.bone_names and back.info == model.info
+    path = model.save(tmp_path / "model.npz")
+    back = ShapeModel.load(path)
+    assert_same_stage(model, back)  # every field, by value and type
+    assert not back.basis.flags.writeable  # memory-mapped, not read
+    assert path.read_bytes() == back.to_bytes()  # deterministic
 
 
 def test_load_rejects_other_files(tmp_path, database):

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from .._io import load_npz, save_npz
+from .._stage import Stage
 from ..errors import BadInputError
 
-SCHEMA_VERSION = 1
+#: 2: every field stored by :class:`scapekit._stage.Stage` (``scan_frame``'s arrays as arrays)
+SCHEMA_VERSION = 2
 
 __all__ = ["Fit", "surface_distances", "assess"]
 
@@ -27,7 +26,7 @@ def surface_distances(points, vertices, faces):
 
 
 @dataclass(frozen=True)
-class Fit:
+class Fit(Stage, stage="fit", schema=SCHEMA_VERSION):
     """The morphable model fitted to one scan: M' = M(θ', β') and how well it fits.
 
     All positions are in the model frame (metres, Y up); ``scan_frame`` maps the scan's file
@@ -60,6 +59,8 @@ class Fit:
     scan_frame : dict
         ``scale``, ``rotation``, ``translation`` of the scan's file → model frame similarity.
     info : dict
+
+    ``save(path)`` / ``Fit.load(path)`` store every field (:class:`scapekit._stage.Stage`).
     """
 
     pose: np.ndarray
@@ -116,22 +117,6 @@ class Fit:
                 f"95th percentile {s['p95_mm']:.2f} mm, max {s['max_mm']:.1f} mm; "
                 f"scan coverage {100 * s['scan_coverage']:.1f}%, body coverage "
                 f"{100 * s['body_coverage']:.1f}%; quality {verdict}")
-
-    _ARRAYS = ("pose", "betas", "rotation", "translation", "vertices", "joints", "residuals")
-
-    def save(self, path: str | os.PathLike) -> Path:
-        header = {"stage": "fit", "schema_version": SCHEMA_VERSION, "scale": self.scale,
-                  "stats": self.stats, "quality": self.quality, "history": self.history,
-                  "scan_frame": {k: np.asarray(v).tolist() for k, v in self.scan_frame.items()},
-                  "info": self.info}
-        return save_npz(path, header, {k: np.asarray(getattr(self, k)) for k in self._ARRAYS})
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "Fit":
-        header, arrays = load_npz(path, "fit", SCHEMA_VERSION)
-        frame = {k: np.asarray(v) if isinstance(v, list) else v for k, v in header["scan_frame"].items()}
-        return cls(**arrays, scale=header["scale"], stats=header["stats"], quality=header["quality"],
-                   history=header["history"], scan_frame=frame, info=header["info"])
 
 
 def assess(stats, betas, scale, height):

@@ -20,23 +20,22 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from .._io import load_npz, save_npz
+from .._stage import Stage
 from ..errors import BadInputError
 from .measure import ATTRIBUTES
 
-SCHEMA_VERSION = 1
+#: 2: every field stored by :class:`scapekit._stage.Stage` (``names`` kept a tuple)
+SCHEMA_VERSION = 2
 
 __all__ = ["AttributeRegression", "build_regression", "load_or_build_regression"]
 
 
 @dataclass(frozen=True)
-class AttributeRegression:
+class AttributeRegression(Stage, stage="regression", schema=SCHEMA_VERSION):
     """f(γ) = β over a database, with the database's attribute ranges.
 
     Attributes
@@ -111,18 +110,6 @@ class AttributeRegression:
             lines.append(f"{n:<12} {self.r2[i]:6.3f} {self.mean_attributes[i]:8.1f} "
                          f"{self.low[i]:6.1f}–{self.high[i]:.1f}")
         return "\n".join(lines)
-
-    _ARRAYS = ("coef", "mean_attributes", "mean_betas", "attributes", "r2", "r2_betas")
-
-    def save(self, path: str | os.PathLike) -> Path:
-        header = {"stage": "regression", "schema_version": SCHEMA_VERSION, "names": list(self.names),
-                  "info": self.info}
-        return save_npz(path, header, {k: np.asarray(getattr(self, k)) for k in self._ARRAYS})
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "AttributeRegression":
-        header, arrays = load_npz(path, "regression", SCHEMA_VERSION)
-        return cls(names=tuple(header["names"]), info=header["info"], **arrays)
 
 
 def _cv_r2(betas, attributes, folds=5, ridges=(1e-6, 1e-3, 1e-2, 1e-1), seed=0):

@@ -17,17 +17,16 @@ first order. The skeleton follows from the rig's eq. 6 coordinates; the weights 
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from .._io import load_npz, save_npz
+from .._stage import Stage
 from ..errors import BadInputError, ScapekitError
 from .measure import ATTRIBUTES
 
+#: 1: the layout :class:`scapekit._stage.Stage` writes is the one the hand-written save wrote
 SCHEMA_VERSION = 1
 
 __all__ = ["PosedBody", "Reshaper", "Reshape", "reshape_scan"]
@@ -74,7 +73,7 @@ class PosedBody:
 
 
 @dataclass(frozen=True)
-class Reshape:
+class Reshape(Stage, stage="reshape", schema=SCHEMA_VERSION):
     """A reshaped scan: same vertices (count, order), faces, UVs and texture; new positions.
 
     Attributes
@@ -89,6 +88,8 @@ class Reshape:
         The scan's attributes (cm) before, asked for, and measured on the result.
     report : dict
         Iterations, timings, warnings.
+
+    ``save(path)`` / ``Reshape.load(path)`` store every field (:class:`scapekit._stage.Stage`).
     """
 
     betas: np.ndarray
@@ -101,17 +102,6 @@ class Reshape:
 
     def error_cm(self) -> dict:
         return {k: self.achieved[k] - self.requested[k] for k in self.requested}
-
-    def save(self, path: str | os.PathLike) -> Path:
-        header = {"stage": "reshape", "schema_version": SCHEMA_VERSION, "before": self.before,
-                  "requested": self.requested, "achieved": self.achieved, "report": self.report}
-        return save_npz(path, header, {"betas": self.betas, "vertices": self.vertices, "joints": self.joints})
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "Reshape":
-        header, arrays = load_npz(path, "reshape", SCHEMA_VERSION)
-        return cls(**arrays, before=header["before"], requested=header["requested"],
-                   achieved=header["achieved"], report=header["report"])
 
 
 class Reshaper:

@@ -2,23 +2,22 @@
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from .._io import load_npz, save_npz
+from .._stage import Stage
 from ..errors import ScapekitError
 
-SCHEMA_VERSION = 1
+#: 2: every field stored by :class:`scapekit._stage.Stage` (``bone_names`` kept a tuple)
+SCHEMA_VERSION = 2
 
 __all__ = ["Rig", "rig_scan", "bone_tails"]
 
 
 @dataclass(frozen=True)
-class Rig:
+class Rig(Stage, stage="rig", schema=SCHEMA_VERSION):
     """A scan rigged by transfer from its fit (§5.2), in the model frame (metres, Y up).
 
     Attributes
@@ -39,6 +38,8 @@ class Rig:
     method : str
         ``"harmonic"``, ``"barycentric"`` or ``"boneheat"``.
     report : dict
+
+    ``save(path)`` / ``Rig.load(path)`` store every field (:class:`scapekit._stage.Stage`).
     """
 
     bone_names: tuple
@@ -54,19 +55,6 @@ class Rig:
     def joints_for(self, scan_vertices):
         """Joints re-placed on a changed scan (same vertices, new positions)."""
         return self.coordinates @ np.asarray(scan_vertices) + self.joint_offset
-
-    _ARRAYS = ("parents", "joints", "bone_rotations", "coordinates", "joint_offset", "weights")
-
-    def save(self, path: str | os.PathLike) -> Path:
-        header = {"stage": "rig", "schema_version": SCHEMA_VERSION, "bone_names": list(self.bone_names),
-                  "method": self.method, "report": self.report}
-        return save_npz(path, header, {k: np.asarray(getattr(self, k)) for k in self._ARRAYS})
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "Rig":
-        header, arrays = load_npz(path, "rig", SCHEMA_VERSION)
-        return cls(**arrays, bone_names=tuple(header["bone_names"]), method=header["method"],
-                   report=header["report"])
 
 
 def bone_tails(fit, model, joints, rotations=None, translations=None):
