@@ -18,7 +18,9 @@ def enable_compilation_cache() -> Path | None:
         return None
     import jax
 
-    root = Path(os.environ.get("SCAPEKIT_CACHE", Path.home() / ".cache" / "scapekit")) / "jax"
+    from ._cache import cache_dir
+
+    root = cache_dir() / "jax"
     try:
         root.mkdir(parents=True, exist_ok=True)
     except OSError:
@@ -50,6 +52,18 @@ def _source_digest() -> str:
     return digest.hexdigest()
 
 
+def _read_program(path: Path):
+    """A program saved by :class:`saved_program`; ``BadInputError`` when it cannot be read."""
+    import jax
+
+    from .errors import BadInputError
+
+    try:
+        return jax.export.deserialize(bytearray(path.read_bytes()))
+    except Exception as exc:  # noqa: BLE001 — whatever a damaged program raises
+        raise BadInputError(f"{path}: not a readable saved JAX program ({type(exc).__name__})") from None
+
+
 class saved_program:
     """Call an (equinox-)jitted function through a program traced once and kept on disk.
 
@@ -57,8 +71,10 @@ class saved_program:
     hand it the compiled code: for optimistix's Levenberg–Marquardt that is ~1 s of Python,
     the largest single cost of a fresh ``scapekit fit``. This wrapper exports the traced
     program with :mod:`jax.export` (StableHLO, serialised) the first time it sees a set of
-    argument shapes, stores it under ``$SCAPEKIT_CACHE/jax/programs``, and later processes
-    load it (milliseconds) and run it; XLA's compilation of it comes from the persistent
+    argument shapes, stores it under ``$SCAPEKIT_CACHE/jax/programs`` as a cache entry
+    (:func:`scapekit._cache.load_or_build`: size and hash recorded, checked when opened, a
+    damaged one exported afresh with a warning), and later processes load it (milliseconds)
+    and run it; XLA's compilation of it comes from the persistent
     cache as before. The key covers the function, the arguments' tree, shapes, dtypes and
     static values, the JAX stack's versions, the platform and a digest of scapekit's
     sources, so an edit or an upgrade traces afresh.
@@ -100,22 +116,16 @@ class saved_program:
         key = hashlib.sha256(spec.encode()).hexdigest()[:32]
         if key in self._loaded:
             return self._loaded[key]
-        path = root / "programs" / f"{key}.bin"
-        program = None
-        if path.is_file():
-            try:
-                program = jax.export.deserialize(bytearray(path.read_bytes()))
-            except Exception:  # noqa: BLE001 — unreadable (truncated, foreign): export afresh
-                program = None
-        if program is None:
-            try:
-                program = self._export(leaves, treedef, static)
-                from ._io import atomic_write_bytes
+        from ._cache import load_or_build
 
-                path.parent.mkdir(parents=True, exist_ok=True)
-                atomic_write_bytes(path, program.serialize())
-            except Exception:  # noqa: BLE001 — any failure here only costs the tracing time
-                program = None
+        name = getattr(self.fn, "__qualname__", repr(self.fn))
+        try:  # a damaged or foreign file is exported afresh over, with a warning
+            program = load_or_build("jax-program", {"function": name, "spec": key},
+                                    lambda: self._export(leaves, treedef, static), load=_read_program,
+                                    dump=lambda exported: bytes(exported.serialize()),
+                                    path=root / "programs" / f"{key}.bin", what=f"JAX program of {name}")
+        except Exception:  # noqa: BLE001 — export impossible: it only costs the tracing time
+            program = None
         # jit of the call: later calls dispatch on JAX's fast path (Exported.call re-enters
         # Python each time, ~20 ms a call on the pose step)
         self._loaded[key] = program = None if program is None else jax.jit(program.call)

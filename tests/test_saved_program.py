@@ -1,5 +1,11 @@
 """The start-up savers of a fresh process: saved JAX programs and memory-mapped stage files."""
 
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -7,6 +13,7 @@ import numpy as np
 import pytest
 
 from scapekit import _jax
+from scapekit._cache import CacheWarning
 from scapekit._io import load_npz, save_npz
 
 
@@ -54,7 +61,8 @@ def test_saved_program_survives_a_corrupt_file(programs, rng):
     _jax.saved_program(_solve)(a, b, 1, "y")
     (path,) = programs.glob("*.bin")
     path.write_bytes(b"not a program")
-    out = _jax.saved_program(_solve)(a, b, 1, "y")  # exports afresh over the bad file
+    with pytest.warns(CacheWarning, match="JAX program of _solve.*unusable"):
+        out = _jax.saved_program(_solve)(a, b, 1, "y")  # exports afresh over the bad file
     np.testing.assert_allclose(out[0]["x"], _solve(a, b, 1, "y")[0]["x"], rtol=1e-12)
     assert path.read_bytes() != b"not a program"
 
@@ -62,7 +70,7 @@ def test_saved_program_survives_a_corrupt_file(programs, rng):
 def test_memory_mapped_npz_equals_np_load(tmp_path, rng):
     arrays = {"f64": rng.normal(size=(7, 3)), "i64": np.arange(12).reshape(3, 4),
               "f32": rng.normal(size=(2, 5)).astype(np.float32), "empty": np.zeros((0, 3)),
-              "fortran": np.asfortranarray(rng.normal(size=(4, 6)))}
+              "fortran": np.asfortranarray(rng.normal(size=(4, 6))), "scalar": np.array(2.5)}
     for compress in (False, True):
         path = save_npz(tmp_path / f"x{compress}.npz", {"stage": "t", "schema_version": 1}, arrays,
                         compress=compress)
@@ -73,3 +81,42 @@ def test_memory_mapped_npz_equals_np_load(tmp_path, rng):
             np.testing.assert_array_equal(mapped[key], value)
         if not compress:
             assert not mapped["f64"].flags.writeable  # a read-only view of the file
+
+
+# A fresh process: the function counts its own tracings (its Python body runs only when traced).
+PROCESS = textwrap.dedent("""
+    import json
+    import equinox as eqx, jax, jax.numpy as jnp, numpy as np
+    jax.config.update("jax_enable_x64", True)
+    from scapekit import _jax
+
+    TRACES = 0
+
+    @eqx.filter_jit
+    def _solve(a, b, steps: int):
+        global TRACES
+        TRACES += 1
+        x = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a @ a.T + jnp.eye(len(a))), b)
+        return x * steps
+
+    a, b = jnp.asarray(np.arange(16.0).reshape(4, 4) / 10), jnp.linspace(0.0, 1.0, 4)
+    x = _jax.saved_program(_solve)(a, b, 3)
+    print(json.dumps({"traces": TRACES, "x": np.asarray(x).tolist()}))
+""")
+
+
+def test_a_second_process_loads_the_program_instead_of_tracing(tmp_path):
+    script = tmp_path / "job.py"
+    script.write_text(PROCESS)
+    env = {**os.environ, "SCAPEKIT_CACHE": str(tmp_path / "cache"), "SCAPEKIT_JAX_CACHE": "1"}
+    runs = []
+    for _ in range(2):
+        r = subprocess.run([sys.executable, str(script)], env=env, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-2000:]
+        runs.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    programs = list((tmp_path / "cache" / "jax" / "programs").glob("*.bin"))
+    # (two programs would mean two keys: scapekit's sources were edited between the runs)
+    assert len(programs) == 1, programs
+    assert runs[0]["traces"] >= 1  # the first process traced (and exported) it
+    assert runs[1]["traces"] == 0  # the second ran the saved program: never traced
+    np.testing.assert_array_equal(runs[1]["x"], runs[0]["x"])

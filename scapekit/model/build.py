@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import hashlib
-import json
-import os
 import time
-from pathlib import Path
 
 import numpy as np
 
+from .._cache import cache_dir as cache_dir  # noqa: F401 — where it used to live
+from .._cache import load_or_build
 from ..assets import Template, bone_frame, load_template
 from ..database import BodyDatabase, synthesize_bodies
 from ..errors import BadInputError
@@ -165,42 +164,34 @@ def joint_correction(coords, mean_vertices, basis, betas, truth, ridge=1e-3):
     return solution[0].reshape(n_points, 3), solution[1:].reshape(-1, n_points, 3)
 
 
-def cache_dir() -> Path:
-    """Where built models are kept: ``$SCAPEKIT_CACHE`` or ``~/.cache/scapekit``."""
-    return Path(os.environ.get("SCAPEKIT_CACHE", Path.home() / ".cache" / "scapekit"))
-
-
 def load_or_build_model(n_bodies: int = 1000, seed: int = 0, *, skeleton: str = "game_engine",
                         explained: float = DEFAULT_EXPLAINED, cache: bool = True,
                         progress=None) -> ShapeModel:
     """The model built from ``n_bodies`` synthetic bodies, from the cache when it is there.
 
     The cache key covers every build input (and the package's data file), so a changed
-    setting or asset never returns a stale model.
+    setting or asset never returns a stale model. A cached model that is damaged (truncated,
+    zeroed, a foreign file) is rebuilt with a warning; processes racing on an empty cache
+    build it once (:func:`scapekit._cache.load_or_build`).
     """
     from importlib import resources
 
     data = resources.files("scapekit") / "data" / "mpfb2.npz"
     asset_id = hashlib.sha256(data.read_bytes()).hexdigest()[:16]
-    key = json.dumps({"n": n_bodies, "seed": seed, "skeleton": skeleton, "explained": explained,
-                      "assets": asset_id, "schema": SCHEMA_VERSION}, sort_keys=True)
-    path = cache_dir() / f"model-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npz"
-    if cache and path.is_file():
+    key = {"n": n_bodies, "seed": seed, "skeleton": skeleton, "explained": explained,
+           "assets": asset_id, "schema": SCHEMA_VERSION}
+
+    def build() -> ShapeModel:
         if progress:
-            progress(f"loading cached model {path}")
-        return ShapeModel.load(path)
-    if progress:
-        progress(f"synthesizing {n_bodies} bodies (seed {seed})")
-    tic = time.perf_counter()
-    database = synthesize_bodies(n_bodies, seed, skeleton=skeleton)
-    synth = time.perf_counter() - tic
-    if progress:
-        progress("building the model (deformation gradients, PCA, Poisson basis, MVC joints)")
-    model = build_model(database, skeleton=skeleton, explained=explained)
-    model.info["timings"]["synthesize_s"] = synth
-    if cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        model.save(path)
+            progress(f"synthesizing {n_bodies} bodies (seed {seed})")
+        tic = time.perf_counter()
+        database = synthesize_bodies(n_bodies, seed, skeleton=skeleton)
+        synth = time.perf_counter() - tic
         if progress:
-            progress(f"cached model at {path}")
-    return model
+            progress("building the model (deformation gradients, PCA, Poisson basis, MVC joints)")
+        model = build_model(database, skeleton=skeleton, explained=explained)
+        model.info["timings"]["synthesize_s"] = synth
+        return model
+
+    return load_or_build("model", key, build, load=ShapeModel.load, dump=ShapeModel.to_bytes,
+                         cache=cache, progress=progress)

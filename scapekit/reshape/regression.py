@@ -19,7 +19,6 @@ cross-validated, so it is honest when n_components is close to n_bodies), and
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -183,20 +182,18 @@ def build_regression(model, bodies=None, *, landmarks=None) -> AttributeRegressi
 
 
 def load_or_build_regression(model, *, cache: bool = True, progress=None) -> AttributeRegression:
-    """The regression over the database the model was built from, cached beside the model."""
-    from ..model.build import cache_dir
+    """The regression over the database the model was built from, cached beside the model
+    (:func:`scapekit._cache.load_or_build`: checked when opened, rebuilt when damaged)."""
+    from .._cache import load_or_build
 
     n, seed = int(model.info.get("n_bodies", 1000)), int(model.info.get("database_seed", 0) or 0)
     model_id = hashlib.sha256(np.ascontiguousarray(model.mean_vertices).tobytes()).hexdigest()
-    key = json.dumps({"n": n, "seed": seed, "model": model_id,
-                      "k": int(model.n_components), "schema": SCHEMA_VERSION}, sort_keys=True)
-    path = cache_dir() / f"regression-{hashlib.sha256(key.encode()).hexdigest()[:16]}.npz"
-    if cache and path.is_file():
-        return AttributeRegression.load(path)
-    if progress:
-        progress(f"regressing attributes on β over {n} database bodies (once; cached)")
-    regression = build_regression(model)
-    if cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        regression.save(path)
-    return regression
+    key = {"n": n, "seed": seed, "model": model_id, "k": int(model.n_components), "schema": SCHEMA_VERSION}
+
+    def build() -> AttributeRegression:
+        if progress:
+            progress(f"regressing attributes on β over {n} database bodies (once; cached)")
+        return build_regression(model)
+
+    return load_or_build("regression", key, build, load=AttributeRegression.load,
+                         dump=AttributeRegression.to_bytes, cache=cache, progress=progress)
