@@ -16,6 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from .._checks import as_array, as_parents
+
 __all__ = ["MorphableModel", "axis_angle_to_matrix", "forward_kinematics", "pose_skeleton"]
 
 
@@ -92,6 +94,12 @@ def pose_skeleton(pose, rest_frames, heads, parents):
     -------
     rotations, translations, posed_heads : float64 arrays, as :func:`forward_kinematics`
     """
+    # checked here, but passed on as given: their dtypes pick the jitted program, as before
+    sizes = {}
+    as_array(heads, "heads", ("n_joints", 3), sizes)
+    as_array(rest_frames, "rest_frames", ("n_joints", 3, 3), sizes)
+    as_array(pose, "pose", ("n_joints", 3), sizes)
+    parents = as_parents(parents, sizes["n_joints"], topological=True)
     out = _pose_skeleton(jnp.asarray(pose), jnp.asarray(rest_frames), jnp.asarray(heads),
                          tuple(int(p) for p in parents))
     return tuple(np.asarray(x, dtype=np.float64) for x in out)
