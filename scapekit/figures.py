@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._colormap import scalar_colors
 from .viz import plot_bodies, save_figure
 
 
@@ -349,12 +350,6 @@ def _bone_palette(n):
     return hsv_to_rgb(np.stack([hues, np.full(n, 0.65), np.full(n, 0.95)], axis=1))
 
 
-def _colormap(values, name, vmin, vmax):
-    from matplotlib import colormaps
-
-    return colormaps[name]((np.asarray(values) - vmin) / (vmax - vmin))[:, :3]
-
-
 def _caption(fig, text, *, y=0.01):
     fig.text(0.5, y, text, ha="center", va="bottom", fontsize=8.5, family="monospace")
 
@@ -574,7 +569,7 @@ def fig6_weight_interpolation(stages, path, *, bone="upperarm_l") -> dict:
     titles = {**_WEIGHT_LABELS, "truth": "truth (template weights)"}
     for col, (m, w) in enumerate(fields.items()):
         picture = _mesh_image(scan_v, faces, extent=extent, floor=floor, height=1100,
-                              colors=_colormap(w, "viridis", 0.0, 1.0))
+                              colors=scalar_colors(w, "viridis", 0.0, 1.0))
         extra = (f"∫|∇w|² {energy[m]:.3f}" if m == "truth"
                  else f"½·L1 {half_l1[m]['mean']:.4f}, ∫|∇w|² {energy[m]:.3f}")
         _show(fig.add_subplot(grid[0, col]), picture, f"{titles[m]}\n{extra}")
@@ -648,7 +643,7 @@ def fig8_posing_artefacts(stages, path, *, pose="everything", vmax_mm=20.0) -> d
           f"posed with the true weights\n(pose: {pose})")
     for ax, (m, (vertices, error)) in zip(axes[1:], drawn.items()):
         _show(ax, _mesh_image(vertices, s.scan.faces, extent=extent, floor=floor, height=700,
-                              colors=_colormap(np.minimum(error, vmax_mm), _ERROR_MAP, 0.0, vmax_mm)),
+                              colors=scalar_colors(np.minimum(error, vmax_mm), _ERROR_MAP, 0.0, vmax_mm)),
               f"{_WEIGHT_LABELS.get(m, m)}\nmean {error.mean():.2f} mm, 99th pct {np.percentile(error, 99):.1f} mm")
     _colorbar(fig, fig.add_subplot(grid[0, -1]), _ERROR_MAP, 0.0, vmax_mm,
               "distance from the truth-weighted pose (mm)")
