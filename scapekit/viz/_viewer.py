@@ -54,10 +54,6 @@ def vertex_normals(vertices, faces):
 _FIXED = "the size this viewer was built with; create a new MeshViewer for a different size"
 
 
-def _shape_str(shape) -> str:
-    return "(" + ", ".join(str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
-
-
 def _skeleton_inputs(joints, parents):
     """``(joints (n_joints, 3), parents (n_joints,))`` checked, or ``(None, None)``."""
     if (joints is None) != (parents is None):
@@ -235,14 +231,10 @@ class MeshViewer:
         colors : ndarray of float32, shape (n_verts, 3)
             The RGB colours in [0, 1] that were sent to the viewer.
         """
-        vals = np.asarray(values, dtype=np.float64)
+        vals = np.asarray(values)
         if vals.ndim == 2 and vals.shape[1] == 1:
             vals = vals[:, 0]
-        if vals.ndim != 1 or vals.shape[0] != self.n_verts:
-            raise BadInputError(
-                f"values should be an ({self.n_verts},) float array (one per vertex), "
-                f"got shape {_shape_str(vals.shape)}"
-            )
+        vals = as_array(vals, "values", (self.n_verts,), finite=False)  # one per vertex
         rgb = scalar_colors(vals, cmap, vmin, vmax).astype(np.float32)
         self.update(colors=rgb)
         return rgb
@@ -267,13 +259,11 @@ class MeshViewer:
         """
         import ipywidgets as widgets
 
-        frames = np.asarray(vertices_frames, dtype=np.float64)
-        if frames.ndim != 3 or frames.shape[1:] != (self.n_verts, 3):
-            raise BadInputError(f"vertices_frames should be (n_frames, {self.n_verts}, 3), got "
-                             f"{_shape_str(frames.shape)}")
-        joint_frames = None if joints_frames is None else np.asarray(joints_frames, dtype=np.float64)
-        if joint_frames is not None and len(joint_frames) != len(frames):
-            raise BadInputError(f"joints_frames has {len(joint_frames)} frames, vertices_frames {len(frames)}")
+        sizes = {}
+        frames = as_array(vertices_frames, "vertices_frames", ("n_frames", self.n_verts, 3), sizes)
+        joint_frames = None if joints_frames is None else as_array(
+            joints_frames, "joints_frames", ("n_frames", self.n_joints, 3), sizes)
+        fps = as_positive(fps, "fps")
         play = widgets.Play(value=0, min=0, max=len(frames) - 1, step=1, interval=int(1000 / fps),
                             description="play")
         slider = widgets.IntSlider(value=0, min=0, max=len(frames) - 1, description="frame")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...errors import BadInputError
+from ..._checks import as_positive
 
 __all__ = ["sample_walk_cycle", "SOURCE_FPS"]
 
@@ -151,8 +151,7 @@ def sample_walk_cycle(walk=None, *, fps=30.0, source_fps=SOURCE_FPS):
         from ...assets import load_template
 
         walk = load_template().walk_cycle
-    if not (np.isfinite(fps) and fps > 0):
-        raise BadInputError(f"fps should be a positive number, got {fps!r}")
+    fps = as_positive(fps, "fps")
     curves = _channels(walk)
     period = max(k[0] for comps in curves.values() for keys in comps for k in keys)
     n = int(np.ceil(period * fps / source_fps - 1e-9)) + 1
