@@ -6,24 +6,29 @@ value and type at every level (:func:`_stages.assert_same`).
 """
 
 import dataclasses
+import importlib
+import pkgutil
+import sys
 import types
 import typing
 
 import numpy as np
 import pytest
 
-import scapekit._stage
+import scapekit
 import scapekit.database
 import scapekit.fit
 import scapekit.model
 import scapekit.reshape
 import scapekit.rig
+import scapekit.synthetic
 from _stages import assert_same, assert_same_stage
-from scapekit._stage import stage_classes
+from scapekit._stage import Stage, stage_classes
 from scapekit.errors import BadInputError
 
+# the stage modules are imported above; test_every_saved_dataclass_is_a_stage finds any other
 STAGES = stage_classes()
-KNOWN = {"database", "model", "fit", "rig", "regression", "reshape"}
+KNOWN = {"database", "model", "fit", "rig", "regression", "reshape", "synthetic_truth"}
 
 
 def _rich_dict(tag: str) -> dict:
@@ -168,3 +173,44 @@ def test_a_stage_file_of_another_stage_or_schema_is_refused(tmp_path):
     with pytest.raises(BadInputError, match="schema version"):
         old.load(path)
 
+
+def test_every_saved_dataclass_is_a_stage():
+    """No hand-written save/load is left: every dataclass in scapekit with a ``save`` or a
+    ``load`` is a :class:`Stage`, and every Stage is in the registry the round trip runs on."""
+    for module in pkgutil.walk_packages(scapekit.__path__, "scapekit."):
+        if not module.name.endswith("__main__"):
+            importlib.import_module(module.name)
+    hand_written = []
+    for name, module in list(sys.modules.items()):
+        if not name.startswith("scapekit"):
+            continue
+        for value in vars(module).values():
+            if (isinstance(value, type) and dataclasses.is_dataclass(value) and value.__module__ == name
+                    and any(hasattr(value, a) for a in ("save", "load"))):
+                if not issubclass(value, Stage):
+                    hand_written.append(f"{name}.{value.__qualname__}")
+                elif value.__module__.startswith("scapekit"):
+                    assert value.stage_name in STAGES, f"{value.__qualname__}: import its module in this test"
+    assert not hand_written, f"dataclasses saving by hand: {hand_written}"
+
+
+def test_synthetic_truth_files_of_schema_1_are_still_read(tmp_path):
+    """bench/data's truth files were written by the hand-written saver (schema 1): load_truth
+    reads them as it reads the new ones."""
+    from scapekit._io import save_npz
+    from scapekit.synthetic import SyntheticTruth, load_truth
+
+    truth = sample_stage(SyntheticTruth)
+    new = load_truth(truth.save(tmp_path / "new.truth.npz"))
+    header = {"stage": "synthetic_truth", "schema_version": 1, "seed": truth.seed, "units": truth.units,
+              "up": truth.up, "yaw": truth.yaw, "description": truth.description, "skeleton": truth.skeleton,
+              "parameter_names": list(truth.parameter_names)}
+    arrays = {k: getattr(truth, k) for k in ("true_vertices_model_frame", "true_joints", "pose", "body_rest",
+                                             "rest_joints", "parameters")}
+    old = load_truth(save_npz(tmp_path / "old.truth.npz", header, {**arrays, "yaw": np.float64(truth.yaw),
+                                                                    "seed": np.int64(truth.seed)}))
+    assert_same(new, old)
+    assert set(new) == {f.name for f in dataclasses.fields(SyntheticTruth)}
+    (tmp_path / "bad.truth.npz").write_bytes(b"PK\x03\x04 not a zip")
+    with pytest.raises(BadInputError, match="bad.truth.npz.*again"):
+        load_truth(tmp_path / "bad.truth.npz")

@@ -21,13 +21,15 @@ from .retopology import jitter_on_surface as jitter_on_surface
 from .retopology import refine_to as refine_to
 from .retopology import retopologise as retopologise
 from .scan import SyntheticScan as SyntheticScan
+from .scan import SyntheticTruth as SyntheticTruth
 from .scan import file_to_model as file_to_model
 from .scan import load_truth as load_truth
 from .scan import make_synthetic_scan as make_synthetic_scan
 from .scan import model_to_file as model_to_file
 
 __all__ = [
-    "SyntheticScan", "make_synthetic_scan", "random_mild_pose", "load_truth", "pose_body",
+    "SyntheticScan", "SyntheticTruth", "make_synthetic_scan", "random_mild_pose", "load_truth",
+    "pose_body",
     "model_to_file", "file_to_model", "retopologise", "degrade", "refine_to",
     "jitter_on_surface", "flip_edges",
 ]

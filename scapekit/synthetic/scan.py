@@ -11,6 +11,7 @@ then scaling to ``units``. :meth:`SyntheticScan.to_model_frame` undoes it.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import as_choice
-from .._io import atomic_write_bytes, load_npz, save_npz
+from .._io import atomic_write_bytes, load_npz
+from .._stage import Stage
 from .._units import UNIT_SCALES, UP_ROTATIONS
 from ..assets import Template, load_template
 from ..errors import BadInputError
@@ -26,9 +28,12 @@ from .degradation import degrade
 from .poses import pose_body, resolve_pose
 from .retopology import retopologise
 
-__all__ = ["SyntheticScan", "make_synthetic_scan", "load_truth", "model_to_file", "file_to_model"]
+__all__ = ["SyntheticScan", "SyntheticTruth", "make_synthetic_scan", "load_truth", "model_to_file",
+           "file_to_model"]
 
-SCHEMA_VERSION = 1
+#: 2: the truth is a :class:`SyntheticTruth` stage (every field; ``parameter_names`` a tuple);
+#: :func:`load_truth` still reads the schema-1 files written before.
+SCHEMA_VERSION = 2
 #: The units a synthetic scan can be written in (metres per unit, from scapekit._units).
 UNITS = {u: UNIT_SCALES[u] for u in ("m", "dm", "cm", "mm")}
 _STREAMS = ("pose", "yaw", "retopo", "degrade")
@@ -112,29 +117,60 @@ class SyntheticScan:
         data = mesh.export(file_type=kind)
         return atomic_write_bytes(path, data.encode() if isinstance(data, str) else data)
 
+    @property
+    def truth(self) -> "SyntheticTruth":
+        """The ground truth without the scan mesh (every :class:`SyntheticTruth` field)."""
+        return SyntheticTruth(**{f.name: getattr(self, f.name) for f in dataclasses.fields(SyntheticTruth)})
+
     def save_truth(self, path: str | os.PathLike) -> Path:
-        """Save the ground truth (not the scan mesh) as a scapekit ``.npz`` stage file."""
-        header = {
-            "stage": "synthetic_truth", "schema_version": SCHEMA_VERSION, "seed": self.seed,
-            "units": self.units, "up": self.up, "yaw": self.yaw,
-            "description": self.description, "skeleton": self.skeleton,
-            "parameter_names": list(self.parameter_names),
-        }
-        arrays = {
-            "true_vertices_model_frame": self.true_vertices_model_frame,
-            "true_joints": self.true_joints, "pose": self.pose, "body_rest": self.body_rest,
-            "rest_joints": self.rest_joints, "parameters": self.parameters,
-            "yaw": np.float64(self.yaw), "seed": np.int64(self.seed),
-        }
-        return save_npz(path, header, arrays)
+        """Save the ground truth (not the scan mesh) as a scapekit ``.npz`` stage file
+        (:class:`SyntheticTruth`; read it with :func:`load_truth` or ``SyntheticTruth.load``)."""
+        return self.truth.save(path)
+
+
+@dataclass(frozen=True)
+class SyntheticTruth(Stage, stage="synthetic_truth", schema=SCHEMA_VERSION):
+    """What a synthetic scan was made from, without the scan mesh: the fields of
+    :class:`SyntheticScan` of the same names (see there), saved by ``save`` / loaded by ``load``
+    (:class:`scapekit._stage.Stage`: every field)."""
+
+    true_vertices_model_frame: np.ndarray
+    true_joints: np.ndarray
+    pose: np.ndarray
+    body_rest: np.ndarray
+    rest_joints: np.ndarray
+    parameters: np.ndarray
+    parameter_names: tuple[str, ...]
+    seed: int
+    units: str
+    up: str
+    yaw: float
+    description: str = ""
+    skeleton: str = "game_engine"
 
 
 def load_truth(path: str | os.PathLike) -> dict:
-    """Read a file written by :meth:`SyntheticScan.save_truth` into a dict of its fields."""
-    header, arrays = load_npz(path, "synthetic_truth", SCHEMA_VERSION)
-    arrays.pop("yaw"), arrays.pop("seed")
+    """Read a file written by :meth:`SyntheticScan.save_truth` into a dict of its fields (the
+    fields of :class:`SyntheticTruth`); files of the schema before (1) are read too."""
+    try:
+        truth = SyntheticTruth.load(path)
+    except BadInputError:
+        legacy = _truth_schema_1(path)
+        if legacy is None:
+            raise
+        return legacy
+    return {f.name: getattr(truth, f.name) for f in dataclasses.fields(truth)}
+
+
+def _truth_schema_1(path) -> dict | None:
+    """A truth file of schema 1 (the same fields; names a list, yaw and seed also members)."""
+    try:
+        header, arrays = load_npz(path, "synthetic_truth", 1)
+    except BadInputError:
+        return None
+    arrays.pop("yaw", None), arrays.pop("seed", None)
     header.pop("stage"), header.pop("schema_version")
-    return {**header, **arrays}
+    return {**header, **arrays, "parameter_names": tuple(header["parameter_names"])}
 
 
 def model_to_file(points, yaw: float, up: str, units: str) -> np.ndarray:
