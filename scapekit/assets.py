@@ -21,6 +21,9 @@ from importlib import resources
 import numpy as np
 import scipy.sparse as sp
 
+from ._checks import as_array
+from .errors import BadInputError
+
 DM = 0.1  # metres per MakeHuman unit (decimetre)
 
 # Blender (Z up, front -Y) -> model frame (Y up, front +Z): (x, y, z) -> (x, z, -y).
@@ -37,18 +40,25 @@ def bone_frame(head, tail, roll):
     Parameters
     ----------
     head, tail : (n_joints, 3) float arrays
-        Bone ends in the model frame.
+        Bone ends in the model frame (one bone's ends may be given as (3,) arrays).
     roll : (n_joints,) float array
-        Blender roll angles in radians.
+        Blender roll angles in radians (a number for one bone).
 
     Returns
     -------
     frames : (n_joints, 3, 3) float array
         Rotation matrices whose columns are the bone's local X, Y, Z axes in the model frame.
     """
-    head, tail, roll = np.atleast_2d(head), np.atleast_2d(tail), np.atleast_1d(roll)
+    sizes = {}
+    head = as_array(np.atleast_2d(head), "head", ("n_joints", 3), sizes)
+    tail = as_array(np.atleast_2d(tail), "tail", ("n_joints", 3), sizes)
+    roll = as_array(np.atleast_1d(roll), "roll", ("n_joints",), sizes)
     vec = (tail - head) @ BLENDER_TO_MODEL  # model -> Blender is the transpose
-    nor = vec / np.linalg.norm(vec, axis=1, keepdims=True)
+    length = np.linalg.norm(vec, axis=1, keepdims=True)
+    if not np.all(length > 0):
+        raise BadInputError(f"bone {int(np.flatnonzero(length <= 0)[0])} has its tail at its head; "
+                            "a bone needs a length to have a direction")
+    nor = vec / length
     frames = np.empty((len(nor), 3, 3))
     for j, (n, r) in enumerate(zip(nor, roll)):
         # Smallest rotation taking +Y onto the bone: I + K + K^2 / (1 + cos), K = [y x n]_x.
