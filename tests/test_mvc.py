@@ -5,6 +5,7 @@ import doctest
 import numpy as np
 import pytest
 import trimesh
+from _meshes import REGULAR_F, REGULAR_V, TETRA_F, TETRA_V
 
 from scapekit.errors import BadInputError
 from scapekit.geometry import mvc
@@ -84,6 +85,29 @@ MESHES = {"cube": cube, "icosphere": icosphere, "star": star, "torus": torus}
 @pytest.fixture(scope="module")
 def rng():
     return np.random.default_rng(20240605)
+
+
+# ------------------------------------------------------------ exact cases ---
+
+
+def test_centre_of_a_regular_tetrahedron_weighs_every_corner_a_quarter():
+    coords = mean_value_coordinates(REGULAR_V, REGULAR_F, np.zeros((1, 3)))
+    np.testing.assert_allclose(coords, [[0.25, 0.25, 0.25, 0.25]], rtol=1e-14)
+
+
+def test_tetrahedron_reproduces_linear_functions_inside_and_out():
+    # inside, on the slanted face's plane but outside it, and far away
+    points = np.array([[0.1, 0.2, 0.3], [0.25, 0.25, 0.25], [2.0, -1.0, 0.5], [-3.0, 4.0, 5.0]])
+    coords = mean_value_coordinates(TETRA_V, TETRA_F, points)
+    a, b = np.array([0.7, -1.3, 2.1]), 0.4
+    np.testing.assert_allclose(coords.sum(axis=1), 1.0, rtol=1e-14)
+    np.testing.assert_allclose(coords @ (TETRA_V @ a + b), points @ a + b, atol=1e-13)
+    assert np.all(coords[:2] > 0)  # positive inside a convex mesh
+
+
+def test_point_on_a_face_gets_its_barycentric_coordinates():
+    coords = mean_value_coordinates(TETRA_V, TETRA_F, np.array([[0.5, 0.3, 0.0]]))
+    np.testing.assert_allclose(coords, [[0.2, 0.5, 0.3, 0.0]], atol=1e-15)
 
 
 # ------------------------------------------------------------ properties ---
