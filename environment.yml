@@ -32,3 +32,6 @@ dependencies:
     - cholespy==2.2.0
     - pygltflib==1.16.5
     - flatbuffers==26.12.11
+    - numba==0.68.1
+    - llvmlite==0.50.0
+    - imageio-ffmpeg==0.8.2

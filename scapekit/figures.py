@@ -300,7 +300,7 @@ def _mesh_image(vertices, faces, *, extent, floor, view="front", colors=None, he
     coordinates (horizontal = ``vertices @ right``, vertical = Y), so skeletons drawn with
     :func:`_draw_skeleton` and several renders in one axes line up.
     """
-    from .viz._render import VIEWS, render_views
+    from .viz.render import VIEWS, render_views
 
     img = render_views(vertices, faces, views=(view,), height=height, extent=extent, floor=floor,
                        vertex_colors=colors, margin=_MARGIN)
@@ -322,7 +322,7 @@ def _show(ax, picture, title=None, *, zorder=1):
 
 
 def _horizontal(points, view):
-    from .viz._render import VIEWS
+    from .viz.render import VIEWS
 
     return np.asarray(points) @ np.cross([0.0, 1.0, 0.0], VIEWS[view])
 
@@ -692,7 +692,7 @@ def fig9_walk_stride(stages, path, *, leg_changes=LEG_CHANGES, n_frames=5) -> di
     frames_all = [s.upright(f.reshape(-1, 3)) for _, f, _ in walkers]
     extent, floor = _frame_of(*frames_all)
     travel = s.upright(walkers[0][2])[1] - s.upright(walkers[0][2])[0]
-    view = "side" if float(_horizontal(travel[None], "side")[0]) >= 0 else "left"  # walk left to right
+    view = "side" if float(_horizontal(travel[None], "side")[0]) >= 0 else "right"  # walk left to right
     row = 2.9  # inches per walker
     pictures = [[_mesh_image(s.upright(frame), s.scan.faces, extent=extent, floor=floor, view=view, height=300,
                              alpha=0.3 + 0.7 * (k + 1) / len(frames)) for k, frame in enumerate(frames)]

@@ -78,7 +78,7 @@ def test_two_processes_write_identical_bytes(job):
         stdout, stderr = p.communicate(timeout=600)
         assert p.returncode == 0, stderr[-2000:]
     a, b = _files(root / "a"), _files(root / "b")
-    assert len(a) == 2 * 6 + 1
+    assert len(a) == 3 * 6 + 2  # a GLB and front + left PNGs per variant, manifest.csv, render.json
     assert a == b
 
 
@@ -97,8 +97,8 @@ def test_a_killed_batch_leaves_complete_files_and_resumes(job):
     p.wait()
     with (out / "manifest.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    listed = {r[k] for r in rows for k in ("glb", "png")}
-    on_disk = {f.name for f in out.iterdir()} - {"manifest.csv"}
+    listed = {r[k[:-len("_sha256")]] for r in rows for k in r if k.endswith("_sha256")}
+    on_disk = {f.name for f in out.iterdir()} - {"manifest.csv", "render.json"}
     assert len(rows) == 2 and on_disk == listed  # only complete files, all of them listed
     for r in rows:
         assert hashlib.sha256((out / r["glb"]).read_bytes()).hexdigest() == r["glb_sha256"]

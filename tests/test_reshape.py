@@ -205,6 +205,11 @@ def _files(folder):
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
 
 
+def _listed(rows):
+    """Every file a manifest's rows name."""
+    return {r[k[:-len("_sha256")]] for r in rows for k in r if k.endswith("_sha256")}
+
+
 def test_stimuli_manifest_matches_the_files_and_resumes(reshaper, parts, tmp_path):
     import csv
     import hashlib
@@ -218,16 +223,19 @@ def test_stimuli_manifest_matches_the_files_and_resumes(reshaper, parts, tmp_pat
     with (out / "manifest.csv").open() as handle:
         listed = list(csv.DictReader(handle))
     assert [r["variant"] for r in listed] == [r["variant"] for r in rows]
-    written = {p.name for p in out.iterdir()} - {"manifest.csv"}
-    assert written == {r[k] for r in listed for k in ("glb", "png")}
+    written = {p.name for p in out.iterdir()} - {"manifest.csv", "render.json"}
+    assert written == _listed(listed)
+    assert {r["png_front"] for r in listed} <= written and {r["png_left"] for r in listed} <= written
     for r in listed:
-        assert hashlib.sha256((out / r["glb"]).read_bytes()).hexdigest() == r["glb_sha256"]
+        for k in ("glb", "png_front", "png_left"):
+            assert hashlib.sha256((out / r[k]).read_bytes()).hexdigest() == r[f"{k}_sha256"]
+        assert r["look"] == "neutral" and r["render_id"]
         assert abs(float(r["achieved_height_cm"]) - float(r["requested_height_cm"])) < 0.1
         assert abs(float(r["achieved_hip_cm"]) - float(r["requested_hip_cm"])) < 0.1
     first = _files(out)
 
     # a run killed half-way: one variant's files gone, a temporary left behind
-    (out / listed[2]["png"]).unlink()
+    (out / listed[2]["png_left"]).unlink()
     (out / f".{listed[3]['glb']}.abc.tmp").write_bytes(b"partial")
     before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
     make_stimuli(reshaper, parts, grids, out, workers=1)

@@ -1,9 +1,15 @@
-"""Batches of reshaped avatars for studies: a grid of attribute changes → GLB + PNG + manifest.
+"""Batches of reshaped avatars for studies: a grid of attribute changes → GLB + PNGs (+ clip) + manifest.
 
 ``scapekit stimuli SCAN --grid height=-10:10:5 --grid weight=-8:8:4 -o DIR`` fits and rigs the
 scan once, sets up one :class:`~scapekit.reshape.Reshaper`, solves every variant in the parent
 process (each a few back-substitutions, deterministic), and hands the writing — the slow part:
-GLB encoding and the front/side render — to local worker processes or to a Dask cluster.
+GLB encoding, the renders and clips — to local worker processes or to a Dask cluster.
+
+The pictures (:class:`StimulusRendering`, :mod:`scapekit.viz.render`): one orthographic
+camera per named view for the whole set (same scale and floor line for every variant), 1024²
+per view by default, 3×3 supersampled, smooth-shaded under a fixed light rig, in the scan's
+own texture or vertex colours (``look="scan"``) or a neutral clay; optionally a turntable or
+walk clip (MP4 H.264 or GIF). ``render.json`` records all of it.
 
 Every file is written under a temporary name and renamed; ``manifest.csv`` is rewritten
 (atomically) after each variant completes and lists exactly the files that exist, with
@@ -19,6 +25,7 @@ import io
 import itertools
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +33,7 @@ import numpy as np
 from ..errors import BadInputError
 from .measure import ATTRIBUTES
 
-__all__ = ["parse_change", "parse_grid", "grid_variants", "make_stimuli", "MAX_VARIANTS"]
+__all__ = ["parse_change", "parse_grid", "grid_variants", "make_stimuli", "StimulusRendering", "MAX_VARIANTS"]
 
 #: a grid larger than this needs ``allow_many=True`` (``--yes`` on the command line).
 MAX_VARIANTS = 100
@@ -83,22 +90,189 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _export(parts, name, vertices, joints, out_dir, render):
-    """Write one variant's GLB and PNG (in a worker); returns their names and hashes."""
-    from ..export._avatar import write_avatar
-    from ..viz._render import render_png
+@dataclass(frozen=True)
+class StimulusRendering:
+    """How a stimulus set's pictures and clips are made (recorded in ``render.json``).
 
+    Parameters
+    ----------
+    views : tuple of str
+        Named views (:data:`scapekit.viz.render.VIEWS`), one image each (or one sheet).
+    resolution : int or (width, height) or "WxH"
+        Pixels per view image (at most :data:`~scapekit.viz.render.MAX_RESOLUTION` a side).
+    look : {"scan", "neutral"}
+        The scan's texture / vertex colours, or a uniform clay material.
+    background : str
+        ``white``, ``grey``, ``black``, ``transparent`` (RGBA PNG) or ``#rrggbb``.
+    sheet : bool
+        One PNG with the views side by side instead of one PNG per view.
+    samples : int
+        Supersampling per axis of the stills (samples² per pixel).
+    clip : {None, "turntable", "walk"}
+        A clip per variant: the camera circling the body once, or the body walking on the spot
+        (the retargeted CC0 walk cycle its GLB carries).
+    clip_resolution, fps, duration, clip_format, clip_samples, clip_view :
+        The clip's frame size (default 512², smaller than the stills to keep a batch fast),
+        frame rate, length in seconds (at most 60), ``mp4`` (H.264) or ``gif``, supersampling
+        per axis, and view (turntable: where the turn starts; default front; walk: default
+        three_quarter). Clips with a transparent background are composited on white.
+    """
+
+    views: tuple = ("front", "left")
+    resolution: object = 1024
+    look: str = "scan"
+    background: str = "white"
+    sheet: bool = False
+    samples: int = 3
+    clip: str | None = None
+    clip_resolution: object = 512
+    fps: float = 24.0
+    duration: float = 4.0
+    clip_format: str = "mp4"
+    clip_samples: int = 2
+    clip_view: str | None = None
+
+    def checked(self) -> "StimulusRendering":
+        """This spec with every option validated (one-line :class:`BadInputError` otherwise)."""
+        from ..viz.render import LOOKS, check_clip, parse_background, parse_size, view_direction
+
+        views = (self.views,) if isinstance(self.views, str) else tuple(self.views)
+        if not views:
+            raise BadInputError("no views given; name at least one, e.g. front")
+        for v in views:
+            view_direction(v)
+        if len(set(views)) != len(views):
+            raise BadInputError(f"views {', '.join(views)}: each view once")
+        if self.look not in LOOKS:
+            raise BadInputError(f"unknown look {self.look!r}; valid looks: {', '.join(LOOKS)}")
+        parse_background(self.background)
+        for name, ss in (("samples", self.samples), ("clip_samples", self.clip_samples)):
+            if not (isinstance(ss, (int, np.integer)) and 1 <= ss <= 8):
+                raise BadInputError(f"{name} {ss!r}: give a whole number 1-8 (samples² per pixel)")
+        clip_view = self.clip_view
+        if self.clip is not None:
+            _, fps, duration, fmt, _ = check_clip(self.clip, fps=self.fps, duration=self.duration,
+                                                  fmt=self.clip_format)
+            clip_view = clip_view or ("front" if self.clip == "turntable" else "three_quarter")
+            view_direction(clip_view)
+            size = parse_size(self.clip_resolution)
+            if fmt == "mp4" and (size[0] % 2 or size[1] % 2):
+                raise BadInputError(f"clip resolution {size[0]}x{size[1]}: an MP4 needs an even width and height")
+        return StimulusRendering(views=views, resolution=parse_size(self.resolution), look=self.look,
+                                 background=self.background, sheet=bool(self.sheet), samples=int(self.samples),
+                                 clip=self.clip, clip_resolution=parse_size(self.clip_resolution),
+                                 fps=float(self.fps), duration=float(self.duration), clip_format=self.clip_format,
+                                 clip_samples=int(self.clip_samples), clip_view=clip_view)
+
+
+_RENDERERS: dict = {}
+
+
+def _renderer(parts, spec, *, clip=False, warn=True):
+    """This process's renderer for a set (built once: the texture is converted once)."""
+    from ..viz.render import Renderer
+
+    background = spec.background
+    if clip and background == "transparent":
+        background = "white"
+    key = (spec.look, background, spec.clip_samples if clip else spec.samples)
+    cached = _RENDERERS.get(key)
+    if cached is None or cached[0] is not parts:
+        if len(_RENDERERS) > 4:
+            _RENDERERS.clear()
+        renderer = Renderer(parts.faces, look=spec.look, uvs=parts.uvs, texture=parts.texture,
+                            vertex_colors=parts.vertex_colors, background=background, samples=key[2],
+                            n_verts=len(parts.weights), warn=warn)
+        cached = _RENDERERS[key] = (parts, renderer)
+    return cached[1]
+
+
+def _upright(vertices, rotation, centre):
+    return (np.asarray(vertices) - centre) @ rotation + centre
+
+
+def _export(parts, name, vertices, joints, out_dir, render):
+    """Write one variant's GLB, pictures and clip (in a worker); returns their names and hashes."""
+    import warnings
+
+    from .._io import atomic_write_bytes
+    from ..export._avatar import write_avatar
+    from ..viz.render import png_bytes, sheet, vertex_normals, walk_vertices, write_clip
+
+    spec, rotation, cameras, clip_camera, render_id = render
     out_dir = Path(out_dir)
+    files = {"variant": name}
     glb = write_avatar(out_dir / f"{name}.glb", parts, vertices, joints, name=f"scapekit {name}")
-    # Render in the body's own frame (the fit's rotation undone), so every view is front/side.
-    rotation, extent, floor = render
-    centre = vertices.mean(axis=0)
-    upright = (vertices - centre) @ rotation + centre
-    png = out_dir / f"{name}.png"
-    render_png(png, upright, parts.faces, uvs=parts.uvs, texture=parts.texture,
-               vertex_colors=parts.vertex_colors, extent=extent, floor=floor)
-    return {"variant": name, "glb": glb.name, "glb_sha256": _sha256(glb), "png": png.name,
-            "png_sha256": _sha256(png)}
+    files.update(glb=glb.name, glb_sha256=_sha256(glb))
+    # Render in the body's own frame (the fit's rotation undone), so "front" is the front.
+    centre = np.asarray(vertices).mean(axis=0)
+    upright = _upright(vertices, rotation, centre)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # the parent warned once already
+        still = _renderer(parts, spec)
+        movie = _renderer(parts, spec, clip=True) if spec.clip else None
+    normals = vertex_normals(upright, still.mesh.faces)
+    images = [still.image(upright, camera, normals=normals) for camera in cameras]
+    meta = {"variant": name, "render_id": render_id}
+    targets = ([("png", f"{name}.png", sheet(images, background=spec.background), "sheet")] if spec.sheet else
+               [(f"png_{c.view}", f"{name}_{c.view}.png", im, c.view) for c, im in zip(cameras, images)])
+    for key, filename, image, view in targets:
+        path = atomic_write_bytes(out_dir / filename, png_bytes(image, metadata={**meta, "view": view}))
+        files.update({key: path.name, f"{key}_sha256": _sha256(path)})
+    if spec.clip:
+        n = max(1, int(round(spec.fps * spec.duration)))
+        if spec.clip == "turntable":
+            frames = (movie.image(upright, clip_camera.turned(360.0 * k / n), normals=normals) for k in range(n))
+        else:
+            posed = walk_vertices(parts, vertices, joints, fps=spec.fps, n_frames=n)
+            frames = (movie.image(_upright(v, rotation, centre), clip_camera) for v in posed)
+        path = write_clip(out_dir / f"{name}_{spec.clip}.{spec.clip_format}", frames, fps=spec.fps,
+                          fmt=spec.clip_format)
+        files.update(clip=path.name, clip_sha256=_sha256(path))
+    files["look"] = still.look.name
+    return files
+
+
+def _render_setup(reshaper, parts, spec, out_dir):
+    """The set's cameras (one scale and floor line for all variants, from the unchanged scan),
+    ``render.json`` and its id; warms this process's compiled renderer."""
+    import json
+
+    from .._io import atomic_write_bytes
+    from ..viz.render import frame_cameras
+
+    rotation = np.asarray(reshaper.fit.rotation)
+    base = np.asarray(reshaper.vertices0)
+    upright = _upright(base, rotation, base.mean(axis=0))
+    cameras = frame_cameras(upright, spec.views, size=spec.resolution)
+    clip_camera = None
+    if spec.clip:
+        clip_camera = frame_cameras(upright, (spec.clip_view,), size=spec.clip_resolution)[0]
+    renderer = _renderer(parts, spec)                            # warns here if the look falls back
+    description = {"stills": {**renderer.describe(), "sheet": spec.sheet,
+                              "files": "one PNG per variant (views side by side, 16 px apart)" if spec.sheet
+                              else "one PNG per view per variant"},
+                   "cameras": [c.describe() for c in cameras],
+                   "body_frame": "each variant turned upright by the fit's rotation about its centroid; "
+                                 "cameras framed once on the unchanged scan (image height = 1.3 x its height)"}
+    if spec.clip:
+        clip_renderer = _renderer(parts, spec, clip=True, warn=False)
+        description["clip"] = {"kind": spec.clip, "format": spec.clip_format,
+                               "codec": "H.264 (libx264, yuv420p, CRF 16)" if spec.clip_format == "mp4"
+                               else "GIF (256-colour palette per frame)",
+                               "fps": spec.fps, "duration_s": spec.duration,
+                               "frames": max(1, int(round(spec.fps * spec.duration))),
+                               "camera": clip_camera.describe(),
+                               "motion": "camera circles the body once, counter-clockwise seen from above"
+                               if spec.clip == "turntable" else "the retargeted CC0 walk cycle, in place, looped",
+                               "antialiasing": clip_renderer.describe()["antialiasing"],
+                               "background": clip_renderer.describe()["background"]}
+    text = json.dumps(description, indent=1, sort_keys=True)
+    render_id = hashlib.sha256(text.encode()).hexdigest()[:16]
+    atomic_write_bytes(Path(out_dir) / "render.json",
+                       json.dumps({"render_id": render_id, **description}, indent=1, sort_keys=True).encode() + b"\n")
+    renderer.image(upright, frame_cameras(upright, spec.views[:1], size=32)[0])   # compile once, here
+    return (spec, rotation, cameras, clip_camera, render_id)
 
 
 def _read_manifest(path: Path) -> dict[str, dict]:
@@ -119,16 +293,18 @@ def _write_manifest(path: Path, rows: list[dict]):
     atomic_write_bytes(path, buffer.getvalue().encode())
 
 
-def _complete(row: dict, out_dir: Path) -> bool:
+def _complete(row: dict, out_dir: Path, render_id: str) -> bool:
+    files = [k[:-len("_sha256")] for k in row if k.endswith("_sha256")]
     try:
-        return all((out_dir / row[k]).is_file() and _sha256(out_dir / row[k]) == row[f"{k}_sha256"]
-                   for k in ("glb", "png"))
+        return (row.get("render_id") == render_id and "glb" in files
+                and all((out_dir / row[k]).is_file() and _sha256(out_dir / row[k]) == row[f"{k}_sha256"]
+                        for k in files))
     except KeyError:
         return False
 
 
 def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler=None, workers=None,
-                 allow_many=False, seed=0, progress=None):
+                 allow_many=False, seed=0, progress=None, rendering: StimulusRendering | None = None):
     """Write every variant of a grid of attribute changes, with a manifest; resumable.
 
     Parameters
@@ -148,6 +324,11 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
         Local worker processes (default: up to 2; 0 or 1 writes in this process).
     allow_many : bool
         Needed for more than :data:`MAX_VARIANTS` variants.
+    rendering : StimulusRendering, optional
+        Views, resolution, look, background, sheet, clip (default: front and left, 1024²,
+        the scan's look, white, no clip). Written to ``render.json`` beside the manifest
+        (cameras, light rig, anti-aliasing, clip settings) under a ``render_id`` that each
+        manifest row carries; a rerun with other settings redoes every variant.
 
     Returns
     -------
@@ -156,6 +337,7 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
     """
     from .. import __version__
 
+    rendering = (rendering or StimulusRendering()).checked()
     variants = grid_variants(grids)
     if len(variants) > MAX_VARIANTS and not allow_many:
         raise BadInputError(f"the grid makes {len(variants)} variants (more than {MAX_VARIANTS}); "
@@ -173,14 +355,13 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
         stale.unlink()
     manifest_path = out_dir / "manifest.csv"
     previous = _read_manifest(manifest_path)
-    # One scale and floor line for all variants, so the pictures compare at true size.
-    base = reshaper.vertices0
-    render = (np.asarray(reshaper.fit.rotation), 1.3 * float(np.ptp(base[:, 1])), float(base[:, 1].min()))
+    # One camera, scale and floor line for all variants, so the pictures compare at true size.
+    render = _render_setup(reshaper, parts, rendering, out_dir)
     names = [_variant_name(i, change) for i, change in enumerate(variants)]
     rows: dict[str, dict] = {}
     todo = []
     for i, (name, change) in enumerate(zip(names, variants)):
-        if name in previous and _complete(previous[name], out_dir):
+        if name in previous and _complete(previous[name], out_dir, render[-1]):
             rows[name] = previous[name]
         else:
             todo.append(i)
@@ -188,12 +369,13 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
         progress(f"{len(variants)} variants: {len(rows)} already complete, {len(todo)} to write")
 
     def row_for(i, files, result):
-        row = {"variant": names[i], **{k: files[k] for k in ("glb", "png", "glb_sha256", "png_sha256")}}
+        row = {"variant": names[i], **{k: v for k, v in files.items() if k not in ("variant", "look")}}
         for a in ATTRIBUTES:
             row[f"change_{a}_cm"] = f"{variants[i].get(a, 0.0):g}"
         for a in ATTRIBUTES:
             row[f"requested_{a}_cm"] = f"{result.requested[a]:.2f}"
             row[f"achieved_{a}_cm"] = f"{result.achieved[a]:.2f}"
+        row.update(look=files["look"], render_id=render[-1])
         row.update(correlated=str(bool(correlated)).lower(), seed=seed, scapekit_version=__version__,
                    betas=" ".join(f"{b:.6g}" for b in result.betas[:12]))
         return row
@@ -202,7 +384,8 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
         rows[names[i]] = row_for(i, files, result)
         _write_manifest(manifest_path, [rows[n] for n in names if n in rows])
         if progress:
-            progress(f"wrote {files['glb']} and {files['png']} ({len(rows)}/{len(variants)})")
+            written = [v for k, v in files.items() if f"{k}_sha256" in files]
+            progress(f"wrote {', '.join(written)} ({len(rows)}/{len(variants)})")
 
     def solved(i):
         result = reshaper.reshape(variants[i], correlated=correlated)
