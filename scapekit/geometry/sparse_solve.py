@@ -14,9 +14,6 @@ import scipy.sparse as sp
 
 from .._checks import as_choice
 from ..errors import BadInputError
-# usable_faces used to live here; bone heat imports it from here until it moves to
-# scapekit.geometry.usable_faces (issue 12).
-from .usable_faces import DEGENERATE_QUALITY, usable_faces  # noqa: F401
 
 __all__ = ["spd_solver", "MASS_REGULARIZATION"]
 

@@ -237,17 +237,3 @@ def normalize_rows(weights):
     weights = np.clip(weights, 0.0, 1.0)
     total = weights.sum(axis=1, keepdims=True)
     return np.divide(weights, total, out=np.zeros_like(weights), where=total > 0)
-
-
-# Bone heat (scapekit/rig/boneheat.py) still imports these three names; they are _checks calls
-# and go once it calls scapekit._checks itself.
-def _weights(model_weights, n_verts):
-    return as_weights(model_weights, n_verts, "model_weights")
-
-
-def _points(array, name, axis):
-    return as_points(array, name, axis=axis)
-
-
-def _faces(array, n_verts, name="faces"):
-    return as_faces(array, n_verts, name)
