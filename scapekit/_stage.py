@@ -106,8 +106,8 @@ class Stage:
         Raises
         ------
         BadInputError
-            One line naming the file: missing, damaged, another stage, another schema, or a
-            field missing.
+            One line naming the file: missing, damaged, another stage, another schema, a field
+            missing, or (unless memory-mapped) a real-valued array field with NaN or infinity.
         """
         header, arrays = load_npz(path, cls.stage_name, cls.schema_version, mmap=cls.memory_map)
         try:
@@ -119,6 +119,11 @@ class Stage:
         if missing:
             raise BadInputError(f"{path}: a {cls.stage_name} stage file without {', '.join(missing)}; "
                                 "save or build it again with this scapekit")
+        if not cls.memory_map:  # (a memory-mapped stage is not read through: only what is used)
+            for name, value in values.items():
+                if type(value) is np.ndarray and value.dtype.kind in "fc" and not np.isfinite(value).all():
+                    raise BadInputError(f"{path}: its {name} holds NaN or infinite values (the file is "
+                                        "damaged, or was saved from a broken value); save it again")
         return cls(**values)
 
 

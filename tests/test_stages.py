@@ -138,6 +138,16 @@ def test_a_file_without_a_field_is_refused_by_name(tmp_path):
         Rig.load(tmp_path / "rig.npz")
 
 
+def test_a_stage_file_with_nan_in_an_array_field_is_refused(tmp_path):
+    """A re-zipped file (valid CRCs) whose float array holds NaN is refused by name, not loaded."""
+    from scapekit.rig import Rig
+
+    value = sample_stage(Rig)
+    bad = dataclasses.replace(value, bone_rotations=np.full((2, 3, 3), np.nan))
+    with pytest.raises(BadInputError, match=r"rig\.npz: its bone_rotations holds NaN.*save it again"):
+        Rig.load(bad.save(tmp_path / "rig.npz"))
+
+
 def test_values_that_cannot_be_stored_fail_loudly(tmp_path):
     from scapekit.rig import Rig
 
