@@ -2,22 +2,21 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from .._io import load_npz, save_npz
+from .._stage import Stage
 from ..errors import BadInputError
 
-SCHEMA_VERSION = 3
+#: 4: every field stored by :class:`scapekit._stage.Stage` (``bone_names`` kept a tuple)
+SCHEMA_VERSION = 4
 
 __all__ = ["ShapeModel"]
 
 
 @dataclass(frozen=True)
-class ShapeModel:
+class ShapeModel(Stage, stage="model", schema=SCHEMA_VERSION, compress=False, memory_map=True):
     """A simplified SCAPE model: shape from PCA of deformation gradients, pose from LBS.
 
     M(θ, β) = T(θ, V'(β)) (eq. 3): V'(β) is the Poisson reconstruction (eq. 1) of the
@@ -63,6 +62,10 @@ class ShapeModel:
     skeleton : str
     info : dict
         How it was built (database size, seed, explained-variance threshold, timings).
+
+    ``save(path)`` / ``ShapeModel.load(path)`` store every field (:class:`scapekit._stage.Stage`),
+    uncompressed; loading memory-maps the arrays, so a fit reads the arrays it uses and not the
+    131 MB of feature-space PCA (a load takes a fraction of a second).
     """
 
     faces: np.ndarray
@@ -161,22 +164,3 @@ class ShapeModel:
         if key not in cache:
             cache[key] = MorphableModel.from_shape_model(self)
         return cache[key]
-
-    # ------------------------------------------------------------------ save / load
-    _ARRAYS = ("faces", "template_vertices", "mean_vertices", "basis", "gradient_mean",
-               "gradient_components", "scales", "variances", "joint_regressor",
-               "tail_regressor", "joint_offset", "joint_correction", "tail_offset",
-               "tail_correction", "weights", "rest_frames", "parents", "training_betas")
-
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write the model to one ``.npz`` (atomic)."""
-        header = {"stage": "model", "schema_version": SCHEMA_VERSION, "skeleton": self.skeleton,
-                  "bone_names": list(self.bone_names), "info": self.info}
-        return save_npz(path, header, {k: getattr(self, k) for k in self._ARRAYS}, compress=False)
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "ShapeModel":
-        # memory-mapped: a fit reads the arrays it uses, not the 131 MB of feature-space PCA
-        header, arrays = load_npz(path, "model", SCHEMA_VERSION, mmap=True)
-        return cls(**arrays, bone_names=tuple(header["bone_names"]),
-                   skeleton=header["skeleton"], info=header["info"])
