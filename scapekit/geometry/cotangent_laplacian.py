@@ -21,7 +21,10 @@ def cotangent_laplacian(vertices, faces):
     Parameters
     ----------
     vertices : (n_verts, 3) float array
+        Positions (cotangents have no unit, so neither does ``L``).
     faces : (n_faces, 3) int array
+        Triangles, either orientation; degenerate ones should be left out first
+        (:func:`~scapekit.geometry.usable_faces`).
 
     Returns
     -------

@@ -22,7 +22,9 @@ def gradient_operator(vertices, faces):
     Parameters
     ----------
     vertices : (n_verts, 3) float array
+        Positions, metres (gradients come per metre).
     faces : (n_faces, 3) int array
+        Triangles; their order fixes the row blocks of ``G``.
 
     Returns
     -------

@@ -15,7 +15,9 @@ def triangle_normals(vertices, faces):
     Parameters
     ----------
     vertices : (n_verts, 3) float array
+        Positions (any unit: unit normals have none).
     faces : (n_faces, 3) int array
+        Triangles; a counter-clockwise corner order seen from outside gives outward normals.
 
     Returns
     -------

@@ -23,7 +23,9 @@ def usable_faces(vertices, faces):
     Parameters
     ----------
     vertices : (n_verts, 3) float array
+        Positions (the test compares an area with a squared length: any unit).
     faces : (n_faces, 3) int array
+        Triangles, as a scan file gives them (repeated corners allowed).
 
     Returns
     -------

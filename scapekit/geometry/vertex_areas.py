@@ -16,7 +16,9 @@ def vertex_areas(vertices, faces):
     Parameters
     ----------
     vertices : (n_verts, 3) float array
+        Positions, metres (areas in square metres).
     faces : (n_faces, 3) int array
+        Triangles, either orientation.
 
     Returns
     -------
