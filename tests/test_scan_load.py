@@ -33,8 +33,10 @@ def body(template):
     return template.vertices, template.faces, uvs, colors, image
 
 
-def textured(vertices, faces, uvs, image):
-    visual = trimesh.visual.TextureVisuals(uv=uvs, image=image)
+def textured(vertices, faces, uvs, image, factor=(1.0, 1.0, 1.0, 1.0)):
+    """A textured mesh whose base colour is the image times ``factor`` (white: the image)."""
+    material = trimesh.visual.material.PBRMaterial(baseColorTexture=image, baseColorFactor=list(factor))
+    visual = trimesh.visual.TextureVisuals(uv=uvs, material=material)
     return trimesh.Trimesh(vertices, faces, visual=visual, process=False)
 
 
@@ -122,11 +124,6 @@ def _texel(image, uvs):
     return image[y, x].astype(np.int16)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "trimesh 5.2.4 (constraints.txt) packs a scene's textures into one atlas by multiplying "
-    "each texture by its uint8 baseColorFactor (0-255, not 0-1) and wrapping to uint8 "
-    "(trimesh.visual.material.pack, multiply_factor): with a white factor the atlas holds "
-    "(texel * 255) % 256; load_scan must pack the textures itself or normalise the factor first"))
 def test_scene_meshes_are_concatenated_with_their_transforms(body, tmp_path):
     vertices, faces, uvs, _, _ = body
     upper = faces[:, 0] >= len(vertices) // 2
@@ -342,7 +339,7 @@ def test_bad_files_fail_in_one_line_naming_the_file(body, tmp_path, case):
     message = str(info.value)
     assert name in message and "\n" not in message
     assert (file.read_bytes() if file.exists() else None) == before
-    expected = {"missing": "no such file", "empty": "0 bytes", "unknown extension": ".obj",
+    expected = {"missing": "no such file", "empty": "0 bytes", "unknown extension": "FBX2glTF",
                 "no extension": ".ply", "nan": "NaN", "inf": "infinite",
                 "face past vertices (ply)": "outside", "face past vertices (obj)": "outside",
                 "face past vertices (off)": "face", "few triangles": "too small",
