@@ -31,6 +31,7 @@ dependencies:
     - libigl==2.6.3
     - cholespy==2.2.0
     - pygltflib==1.16.5
+    - pycollada==0.9.3
     - flatbuffers==26.12.11
     - numba==0.68.1
     - llvmlite==0.50.0
