@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import collections
 import json
-import logging
 import sys
 import tempfile
 import time
@@ -40,7 +39,6 @@ def main(argv=None) -> int:
     parser.add_argument("--json", type=Path, default=HERE / "results" / "fuzz.json")
     args = parser.parse_args(argv)
 
-    logging.getLogger("trimesh").disabled = True  # its readers log each failure they recover from
     warnings.simplefilter("ignore")               # the loader's warnings are not what is counted
     tic = time.perf_counter()
     originals = fz.Originals()

@@ -539,12 +539,25 @@ def _insane_scan(scan) -> str:
 
 
 def _insane_stage(value) -> str:
-    """Why a loaded stage value is unusable (empty when its real-valued arrays are finite)."""
+    """Why a loaded stage value is unusable (empty when its real-valued arrays are finite).
+
+    Arrays on a memory map (the model's: only the pages a caller touches are read) are not
+    read through here: the loader does not either, by design (the cache records a digest of
+    the file it wrote instead).
+    """
     import dataclasses
+    import mmap
 
     fields = dataclasses.fields(value) if dataclasses.is_dataclass(value) else []
     for field in fields:
         array = getattr(value, field.name)
-        if isinstance(array, np.ndarray) and array.dtype.kind == "f" and not np.isfinite(array).all():
+        if not isinstance(array, np.ndarray) or array.dtype.kind != "f":
+            continue
+        base = array
+        while isinstance(base, np.ndarray) and base.base is not None:
+            base = base.base
+        if isinstance(base, (mmap.mmap, memoryview)):
+            continue
+        if not np.isfinite(array).all():
             return f"loaded {field.name} holds NaN or infinite values"
     return ""

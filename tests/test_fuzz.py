@@ -11,7 +11,6 @@ names the file and says what to do. ``bench/bench_fuzz.py`` runs the same at 5,0
 import contextlib
 import io
 import json
-import logging
 import struct
 import warnings
 
@@ -26,13 +25,6 @@ PER_FORMAT = 36   # 8 formats x 36 = 288 seeded scan cases
 PER_STAGE = 24    # 5 stages x 24 = 120 seeded stage cases
 HYPOTHESIS = settings(max_examples=25, derandomize=True, deadline=None, database=None,
                       suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _trimesh_quiet():
-    logging.getLogger("trimesh").disabled = True  # its readers log every failure they recover from
-    yield
-    logging.getLogger("trimesh").disabled = False
 
 
 @pytest.fixture(scope="module")
@@ -82,7 +74,8 @@ def test_mutated_stage_files_load_or_are_refused(kind, stage_originals, tmp_path
 
 
 def test_refusals_reach_the_user_as_one_line_and_exit_2(originals, tmp_path, monkeypatch, quiet):
-    """Through the command line a damaged scan ends with exit code 2 and one error line."""
+    """Through the command line a damaged scan ends with exit code 2 and one error line (and
+    nothing trimesh logs while it reads: its recovered failures are not the user's to read)."""
     import scapekit.model
     from scapekit.cli import main
 
