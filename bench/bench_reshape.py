@@ -65,10 +65,10 @@ def bench_case(name, scan, model, regression, deltas):
 
     tic = time.perf_counter()
     fit = fit_scan(scan, model)
-    rig = rig_scan(scan, fit, model, force=True)
+    rig = rig_scan(scan, fit, model, throw=False)
     fit_rig_s = time.perf_counter() - tic
     tic = time.perf_counter()
-    R = Reshaper(scan, fit, model, regression, rig, force=True)
+    R = Reshaper(scan, fit, model, regression, rig, throw=False)
     setup_s = time.perf_counter() - tic
     row = {"case": name, "verts": scan.n_scan_verts, "fit_mm": fit.stats["mean_mm"], "fit_passed": fit.passed,
            "setup_s": setup_s, "correspondence_s": R.transfer.report["correspondence_s"],

@@ -185,7 +185,7 @@ def bench_case(case, args, model, template, scored, poses, deform):
         if saved is not None:
             saved.parent.mkdir(parents=True, exist_ok=True)
             fit.save(saved)
-    rig = rig_scan(scan, fit, model, method="barycentric", force=True)  # joints and frames only
+    rig = rig_scan(scan, fit, model, method="barycentric", throw=False)  # joints and frames only
     truth = load_truth(args.scans / case["truth"])
     joints = truth_in_scan_frame(truth["true_joints"], case, scan)
     true_body = truth_in_scan_frame(truth["true_vertices_model_frame"], case, scan)

@@ -71,7 +71,7 @@ MAX_ROUNDS = int(os.environ.get("SCAPEKIT_MAX_ROUNDS", "6" if SMALL else "24"))
 SCAN_SEED = 1003  # seeds >= 1000 are held out of the model's database (seed 0)
 BONE = "upperarm_l"  # the bone whose weights we draw
 # A 60-body model fitted in 6 rounds may fail the fit's quality check, and rig_scan then
-# refuses the scan. A CI run rigs it anyway (force=True) so every cell still runs; with the
+# refuses the scan. A CI run rigs it anyway (throw=False) so every cell still runs; with the
 # full model and rounds a failed fit is a real failure and should stop the notebook.
 FORCE = SMALL
 
@@ -102,7 +102,7 @@ print(f"fit in {time.perf_counter() - tic:.1f} s, {fit.info['rounds']} rounds; "
       f"quality check {'passed' if fit.passed else 'FAILED'}")
 if not fit.passed:
     print("  reasons:", "; ".join(fit.quality["reasons"]))
-    print("  rigging anyway (force=True, a small CI run)" if FORCE else "  rig_scan will refuse it")
+    print("  rigging anyway (throw=False, a small CI run)" if FORCE else "  rig_scan will refuse it")
 
 # %% [markdown]
 # ## 2. Rigging, two ways
@@ -113,10 +113,10 @@ if not fit.passed:
 
 # %%
 tic = time.perf_counter()
-rig = rig_scan(scan, fit, model, method="harmonic", force=FORCE)
+rig = rig_scan(scan, fit, model, method="harmonic", throw=not FORCE)
 harmonic_s = time.perf_counter() - tic
 tic = time.perf_counter()
-rig_bary = rig_scan(scan, fit, model, method="barycentric", force=FORCE)
+rig_bary = rig_scan(scan, fit, model, method="barycentric", throw=not FORCE)
 bary_s = time.perf_counter() - tic
 print(f"harmonic rig in {harmonic_s:.1f} s, barycentric rig in {bary_s:.1f} s")
 print(f"coordinates {rig.coordinates.shape} (joints × scan vertices), "
@@ -294,5 +294,5 @@ plt.show()
 #    statistics of §4 change for each method? The paper says barycentric transfer "would
 #    suffice" when |Z| < |V|: does it?
 # 4. **A bad fit.** Fit with `FitOptions(max_rounds=1, min_rounds=1)` and rig with
-#    `force=True`. How much worse are the copied joints and the eq. 6 joints? Which one
+#    `throw=False`. How much worse are the copied joints and the eq. 6 joints? Which one
 #    degrades more gracefully, and why?

@@ -78,7 +78,7 @@ print(f"{scan.n_scan_verts:,} vertices; fit {fit.stats['mean_mm']:.2f} mm ({'pas
 rigs = {}
 for method in METHODS:
     tic = time.perf_counter()
-    rigs[method] = rig_scan(scan, fit, model, method=method, force=FORCE)
+    rigs[method] = rig_scan(scan, fit, model, method=method, throw=not FORCE)
     print(f"{method:12s} weights in {time.perf_counter() - tic:.1f} s")
 names = list(model.bone_names)
 

@@ -80,7 +80,7 @@ path = syn.write(Path(tempfile.mkdtemp(prefix="scapekit-05-")) / "scan.ply")
 scan = load_scan(path)
 model = load_or_build_model(N_BODIES, progress=print)
 fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
-rig = rig_scan(scan, fit, model, force=FORCE)
+rig = rig_scan(scan, fit, model, throw=not FORCE)
 print(f"{scan.n_scan_verts:,} scan vertices; fit {fit.stats['mean_mm']:.2f} mm mean "
       f"({'passed' if fit.passed else 'FAILED'}); rigged; {time.perf_counter() - tic:.1f} s")
 
@@ -129,7 +129,7 @@ plt.show()
 
 # %%
 tic = time.perf_counter()
-reshaper = Reshaper(scan, fit, model, regression, rig, force=FORCE)
+reshaper = Reshaper(scan, fit, model, regression, rig, throw=not FORCE)
 print(f"set up in {time.perf_counter() - tic:.2f} s: correspondence "
       f"{reshaper.transfer.report['correspondence_s']:.2f} s, factorisation "
       f"{reshaper.transfer.report['factor_s']:.2f} s ({reshaper.transfer.report['factorization']}), "

@@ -79,8 +79,8 @@ syn = make_synthetic_scan(1006, pose="rest", target_verts=SCAN_VERTS, noise_mm=0
 scan = load_scan(syn.write(OUT / "scan.ply"))
 model = load_or_build_model(N_BODIES, progress=print)
 fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
-rig = rig_scan(scan, fit, model, force=FORCE)
-reshaper = Reshaper(scan, fit, model, load_or_build_regression(model), rig, force=FORCE)
+rig = rig_scan(scan, fit, model, throw=not FORCE)
+reshaper = Reshaper(scan, fit, model, load_or_build_regression(model), rig, throw=not FORCE)
 print(f"ready in {time.perf_counter() - tic:.1f} s; the scan's leg length is "
       f"{reshaper.before[4]:.1f} cm")
 

@@ -142,9 +142,8 @@ def cmd_fit(args) -> int:
     _progress(f"fitted in {time.perf_counter() - tic:.1f} s ({fit.info['rounds']} rounds, "
               f"facing {fit.info['yaw_deg']:.0f}°, arms {fit.info['arms']})")
     print(fit.summary(), flush=True)
-    if not fit.passed and not args.force:
-        raise ScapekitError("the fit failed its quality check (" + "; ".join(fit.quality["reasons"])
-                            + "); nothing written — pass --force to write it anyway")
+    if not args.force:
+        fit.raise_if_failed("nothing written")
     return _write_outputs((out, lambda path: write_fit(path, fit, model)), (save, fit.save))
 
 
@@ -173,7 +172,7 @@ def cmd_rig(args) -> int:
     model = load_or_build_model()
     fit = fit_scan(scan, model, options=FitOptions(seed=args.seed))
     print(fit.summary(), flush=True)
-    rig = rig_scan(scan, fit, model, method=args.weights, force=args.force)
+    rig = rig_scan(scan, fit, model, method=args.weights, throw=not args.force)
     _progress(f"rigged: {len(rig.bone_names)} joints by eq. 6, {rig.method} weights "
               f"({rig.report.get('weights_s', 0):.1f} s)")
     _progress(f"done in {time.perf_counter() - tic:.1f} s")
@@ -192,9 +191,9 @@ def _rigged_reshaper(args, scan):
     model = load_or_build_model()
     fit = fit_scan(scan, model, options=FitOptions(seed=args.seed))
     print(fit.summary(), flush=True)
-    rig = rig_scan(scan, fit, model, force=args.force)
+    rig = rig_scan(scan, fit, model, throw=not args.force)
     regression = load_or_build_regression(model, progress=_progress)
-    return Reshaper(scan, fit, model, regression, rig, force=args.force), rig
+    return Reshaper(scan, fit, model, regression, rig, throw=not args.force), rig
 
 
 def _attribute_table(result) -> str:

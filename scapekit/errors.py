@@ -14,3 +14,13 @@ class ScapekitError(Exception):
 
 class BadInputError(ScapekitError, ValueError):
     """An input file, array or option is not what the stage needs."""
+
+
+class QualityError(BadInputError):
+    """A stage was asked to go on from a fit that failed its quality check (``throw=True``).
+
+    Raised, with the fit's reasons, by whichever stage first consumes such a fit
+    (:func:`scapekit.rig.rig_scan`, :class:`scapekit.reshape.Reshaper`,
+    :class:`scapekit.pipeline.Pipeline`, the command line before it writes a fit); its message
+    is built by :meth:`scapekit.fit.Fit.raise_if_failed`. ``throw=False`` (``--force``) goes on.
+    """

@@ -257,7 +257,7 @@ def prepare_paper_stages(model, *, scan_verts=60_000, seed=SCAN_SEED, fit_option
     fit = fit_scan(scan, model, options=fit_options or FitOptions())
     lap("fit_s")
     say(f"fit: {fit.summary()}")
-    rigs = {m: rig_scan(scan, fit, model, method=m, force=True) for m in WEIGHT_METHODS}
+    rigs = {m: rig_scan(scan, fit, model, method=m, throw=False) for m in WEIGHT_METHODS}
     printed = harmonic_weights(scan.vertices, scan.faces, fit.vertices, model.faces, model.weights,
                                pairing="model")
     rigs["eq7_printed"] = dataclasses.replace(rigs["harmonic"], weights=printed.weights.astype(np.float32),
@@ -270,7 +270,7 @@ def prepare_paper_stages(model, *, scan_verts=60_000, seed=SCAN_SEED, fit_option
     P, _ = interpolation_matrix(scan.vertices, true_body, model.faces)
     true_weights = np.asarray(P @ model.weights)
     reshaper = Reshaper(scan, fit, model, load_or_build_regression(model, progress=say),
-                        rigs["harmonic"], force=True)
+                        rigs["harmonic"], throw=False)
     lap("reshaper_s")
     return PaperStages(model, scan, fit, rigs, true_joints, true_weights, reshaper, timings)
 

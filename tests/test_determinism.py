@@ -37,8 +37,8 @@ JOB = textwrap.dedent('''
     model = build_model(synthesize_bodies(40, seed=3), explained=0.95)
     scan = load_scan(scan_path)
     fit = fit_scan(scan, model, options=FitOptions(max_rounds=4, min_rounds=4, hypothesis_rounds=2, seed=7))
-    rig = rig_scan(scan, fit, model, method="barycentric", force=True)
-    reshaper = Reshaper(scan, fit, model, build_regression(model), rig, force=True)
+    rig = rig_scan(scan, fit, model, method="barycentric", throw=False)
+    reshaper = Reshaper(scan, fit, model, build_regression(model), rig, throw=False)
     if os.environ.get("SLOW"):
         export = stimuli._export
         def slow(*args):  # the previous variant is complete and listed while this one waits

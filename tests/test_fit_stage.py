@@ -74,7 +74,7 @@ def test_rig_refuses_a_failed_fit_and_forced_rig_is_valid(model, sphere_path, tm
     fit = fit_scan(scan, model, options=QUICK)
     with pytest.raises(ScapekitError, match="quality check"):
         rig_scan(scan, fit, model)
-    rig = rig_scan(scan, fit, model, force=True)
+    rig = rig_scan(scan, fit, model, throw=False)
     assert rig.weights.shape == (scan.n_scan_verts, model.n_joints)
     assert rig.weights.min() >= 0 and np.allclose(rig.weights.sum(axis=1), 1.0, atol=1e-5)
     np.testing.assert_allclose(rig.joints_for(scan.vertices), rig.joints, atol=1e-5)

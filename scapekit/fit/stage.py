@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._stage import Stage
-from ..errors import BadInputError
+from ..errors import QualityError
 
 #: 2: every field stored by :class:`scapekit._stage.Stage` (``scan_frame``'s arrays as arrays)
 SCHEMA_VERSION = 2
@@ -81,12 +81,23 @@ class Fit(Stage, stage="fit", schema=SCHEMA_VERSION):
     def passed(self) -> bool:
         return bool(self.quality.get("passed", False))
 
-    def raise_if_failed(self) -> "Fit":
-        """This fit if it passed its quality check, else a one-line :class:`BadInputError` that
-        gives the reasons: ``fit_scan(scan, model).raise_if_failed()`` for a fit that must be good."""
+    def raise_if_failed(self, consequence: str | None = None) -> "Fit":
+        """This fit if it passed its quality check, else a one-line
+        :class:`~scapekit.errors.QualityError` (a :class:`BadInputError`) giving the reasons.
+
+        The one place the refusal of a failed fit is worded: every stage that consumes a fit
+        under ``throw=True`` calls this. ``fit_scan(scan, model).raise_if_failed()`` for a fit
+        that must be good.
+
+        Parameters
+        ----------
+        consequence : str, optional
+            What is not done, e.g. ``"the scan is not rigged"``.
+        """
         if not self.passed:
-            raise BadInputError("the fit failed its quality check ("
-                                + "; ".join(self.quality.get("reasons", [])) + ")")
+            told = f"; {consequence}" if consequence else ""
+            raise QualityError("the fit failed its quality check (" + "; ".join(self.quality.get("reasons", []))
+                               + f"){told} — pass --force (throw=False in Python) to go on anyway")
         return self
 
     def posed_bones(self, model):

@@ -116,17 +116,17 @@ class Reshaper:
     regression : AttributeRegression
     rig : scapekit.rig.Rig, optional
         When given, :meth:`preview` and :meth:`reshape` also re-place its joints.
-    force : bool
-        Reshape a fit that failed its quality check.
+    throw : bool
+        A fit that failed its quality check raises :class:`~scapekit.errors.QualityError`
+        (default); ``throw=False`` reshapes it anyway (``--force``).
     """
 
-    def __init__(self, scan, fit, model, regression, rig=None, *, force=False):
+    def __init__(self, scan, fit, model, regression, rig=None, *, throw=True):
         from .measure import landmarks_on_scan, measure_attributes, template_landmarks
         from .transfer import DeformationTransfer
 
-        if not fit.passed and not force:
-            raise ScapekitError("the fit failed its quality check (" + "; ".join(fit.quality.get("reasons", []))
-                                + "); the scan is not reshaped — pass force=True / --force to reshape it anyway")
+        if throw:
+            fit.raise_if_failed("the scan is not reshaped")
         if tuple(regression.names) != tuple(ATTRIBUTES):
             raise BadInputError("the regression's attributes do not match this scapekit version; rebuild it")
         tic = time.perf_counter()
@@ -289,9 +289,9 @@ class Reshaper:
 
 
 def reshape_scan(scan, fit, model, rig=None, *, deltas=None, targets=None, regression=None,
-                 correlated=False, force=False) -> Reshape:
-    """One-shot: set up a :class:`Reshaper` for the scan and solve one request."""
+                 correlated=False, throw=True) -> Reshape:
+    """One-shot: set up a :class:`Reshaper` for the scan and solve one request (``throw`` as there)."""
     from .regression import load_or_build_regression
 
     regression = regression or load_or_build_regression(model)
-    return Reshaper(scan, fit, model, regression, rig, force=force).reshape(deltas, targets, correlated=correlated)
+    return Reshaper(scan, fit, model, regression, rig, throw=throw).reshape(deltas, targets, correlated=correlated)

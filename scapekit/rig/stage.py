@@ -80,7 +80,7 @@ def bone_tails(fit, model, joints, rotations=None, translations=None):
     return np.asarray(joints) + fit.scale * posed_tails @ fit.rotation.T + fit.translation - fit.joints
 
 
-def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
+def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     """Carry the fitted model's skeleton and weights onto the scan.
 
     Joints by eq. 6 (mean-value coordinates of M' interpolated on the scan); weights by eq. 7
@@ -88,15 +88,15 @@ def rig_scan(scan, fit, model, *, method="harmonic", force=False) -> Rig:
     ``harmonic_weights(..., pairing="scan")``) or one of the baselines: ``method="barycentric"``
     (closest triangle of M') or ``"boneheat"`` (Baran & Popović 2007, from the scan and its
     bones alone; :func:`scapekit.rig.bone_heat_weights`).
-    A fit that failed its quality check is refused unless ``force``.
+    A fit that failed its quality check raises :class:`~scapekit.errors.QualityError` under
+    ``throw=True`` (the default); ``throw=False`` rigs it anyway (``--force``).
     """
     from .boneheat import bone_heat_weights
     from .harmonic import harmonic_weights
     from .transfer import barycentric_weights, transfer_joint_coordinates
 
-    if not fit.passed and not force:
-        raise ScapekitError("the fit failed its quality check (" + "; ".join(fit.quality["reasons"])
-                            + "); the scan is not rigged — pass force=True / --force to rig it anyway")
+    if throw:
+        fit.raise_if_failed("the scan is not rigged")
     if method not in ("harmonic", "barycentric", "boneheat"):
         raise ScapekitError(f"weights method must be 'harmonic', 'barycentric' or 'boneheat', got {method!r}")
     tic = time.perf_counter()
