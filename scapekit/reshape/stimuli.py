@@ -399,23 +399,45 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
     else:
         _run_local(workers or min(2, os.cpu_count() or 1), parts, todo, solved, names, out_dir, render, finish)
     _write_manifest(manifest_path, [rows[n] for n in names if n in rows])
+    for stale in out_dir.glob(".*.tmp"):          # left by a writer that died mid-file (redone since)
+        stale.unlink(missing_ok=True)
     return [rows[n] for n in names]
+
+
+def _window(workers: int) -> int:
+    """Variants solved and handed out ahead of the writers: enough to keep every writer busy,
+    few enough that memory does not grow with the batch (each holds a reshaped scan)."""
+    return 2 * max(1, workers)
 
 
 def _run_local(workers, parts, todo, solved, names, out_dir, render, finish):
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+    queue = iter(todo)
+    pending = {}
     # spawn, not fork: the parent has JAX's threads running.
     with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
                              initializer=_init_worker, initargs=(parts,)) as pool:
-        futures = {}
-        for i in todo:
+
+        def submit(i):
             result, joints = solved(i)
-            futures[pool.submit(_export_in_worker, names[i], result.vertices, joints, str(out_dir), render)] = (i, result)
-        for future in as_completed(futures):
-            i, result = futures[future]
-            finish(i, future.result(), result)
+            future = pool.submit(_export_in_worker, names[i], result.vertices, joints, str(out_dir), render)
+            pending[future] = (i, result)
+
+        try:
+            for i in itertools.islice(queue, _window(workers)):
+                submit(i)
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    i, result = pending.pop(future)
+                    finish(i, future.result(), result)
+                    for i in itertools.islice(queue, 1):
+                        submit(i)
+        except BaseException:  # interrupted or failed: nothing more is started
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
 
 
 _WORKER_PARTS = None
@@ -438,16 +460,30 @@ def _run_dask(scheduler, parts, todo, solved, names, out_dir, render, finish):
                             "pip install 'dask[distributed]'") from exc
     client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
     try:
+        # on every worker: a worker that dies takes one copy with it, the others keep theirs
         shared = client.scatter(parts, broadcast=True)
-        futures = {}
-        for i in todo:
+        queue = iter(todo)
+        pending = {}
+        running = as_completed()
+
+        def submit(i):
             result, joints = solved(i)
-            f = client.submit(_export, shared, names[i], result.vertices, joints, str(out_dir), render,
-                              pure=False)
-            futures[f] = (i, result)
-        for future in as_completed(list(futures)):
-            i, result = futures[future]
+            future = client.submit(_export, shared, names[i], result.vertices, joints, str(out_dir), render,
+                                   pure=False)
+            pending[future] = (i, result)
+            running.add(future)
+
+        # A worker lost mid-batch has its variants redone on the others by the scheduler (it
+        # keeps each task until its result is fetched); finish() lists a variant only once its
+        # files are written and renamed, so the manifest never names a partial file.
+        for i in itertools.islice(queue, _window(sum(client.nthreads().values()))):
+            submit(i)
+        for future in running:
+            i, result = pending.pop(future)
             finish(i, future.result(), result)
+            future.release()
+            for i in itertools.islice(queue, 1):
+                submit(i)
     finally:
         if not isinstance(scheduler, Client):
             client.close()
