@@ -29,9 +29,8 @@ from .playback import pose_clip as pose_clip
 from .playback import skin_clip as skin_clip
 from .retarget import BONE_MAPS as BONE_MAPS
 from .retarget import HIPS as HIPS
-from .retarget import TargetRig as TargetRig
 from .retarget import walk_cycle as walk_cycle
 from .retarget import walk_cycle_for_rig as walk_cycle_for_rig
 
 __all__ = ["walk_cycle", "walk_cycle_for_rig", "pose_clip", "skin_clip", "sample_walk_cycle",
-           "BONE_MAPS", "HIPS", "TargetRig"]
+           "BONE_MAPS", "HIPS"]
