@@ -55,13 +55,14 @@ def bundled_scan(path: Path, *, target_verts: int = 60_000) -> Path:
 
 
 def run_demo(out: Path, *, n_bodies: int = 1000, progress=print) -> list[Path]:
-    """Run the pipeline into ``out`` (which must exist); returns the files written."""
-    from .export import AvatarParts, write_avatar, write_fit
-    from .fit import fit_scan
-    from .model import load_or_build_model
-    from .reshape import ATTRIBUTES, Reshaper, load_or_build_regression
-    from .rig import rig_scan
-    from .scan import load_scan
+    """Run the pipeline into ``out`` (which must exist); returns the files written.
+
+    The stages are :class:`scapekit.pipeline.Pipeline`'s, with its default failure policy: a
+    fit that fails its quality check stops the demo at the rig, after ``fit.npz`` and ``fit.glb``.
+    """
+    from .export import write_avatar, write_fit
+    from .pipeline import Pipeline
+    from .reshape import ATTRIBUTES
 
     start = time.perf_counter()
 
@@ -69,24 +70,17 @@ def run_demo(out: Path, *, n_bodies: int = 1000, progress=print) -> list[Path]:
         progress(f"[{time.perf_counter() - start:5.1f} s] {message}")
 
     written = []
-    model = load_or_build_model(n_bodies, progress=step)
+    pipeline = Pipeline(out / "scan.ply", n_bodies=n_bodies, progress=step)
+    model = pipeline.model
     step(f"model: {model.n_components} shape components, {model.n_joints} bones")
-    scan_path = bundled_scan(out / "scan.ply")
-    written.append(scan_path)
-    scan = load_scan(scan_path)
-    step(f"bundled scan {scan_path.name}: {scan.n_scan_verts:,} vertices, coloured")
-
-    fit = fit_scan(scan, model)
-    step(f"fitted: {fit.summary()}")
+    written.append(bundled_scan(out / "scan.ply"))
+    scan, fit = pipeline.scan, pipeline.fit
     written.append(Path(fit.save(out / "fit.npz")))
     written.append(Path(write_fit(out / "fit.glb", fit, model)))
-    rig = rig_scan(scan, fit, model)
-    step(f"rigged: eq. 6 joints, {rig.method} weights")
-    parts = AvatarParts.from_rig(scan, rig)
+    rig, parts = pipeline.rig, pipeline.parts
     written.append(Path(write_avatar(out / "avatar.glb", parts, scan.vertices, rig.joints)))
 
-    reshaper = Reshaper(scan, fit, model, load_or_build_regression(model, progress=step), rig)
-    step(f"reshaper set up in {reshaper.report['setup_s']:.1f} s")
+    reshaper = pipeline.reshaper
     rows, avatars = [], [("the scan, rigged", out / "avatar.glb", reshaper.measure(scan.vertices))]
     for stem, caption, change, correlated in VARIANTS:
         result = reshaper.reshape(change, correlated=correlated)

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ._colormap import scalar_colors
+from .pipeline import WEIGHT_METHODS
 from .viz import plot_bodies, save_figure
 
 
@@ -144,7 +145,6 @@ PAPER_FIGURES = (
 )
 
 SCAN_SEED = 1003  # seeds >= 1000 are held out of the model's database
-WEIGHT_METHODS = ("harmonic", "barycentric", "boneheat")
 _WEIGHT_LABELS = {"harmonic": "harmonic (eq. 7, ours)", "eq7_printed": "eq. 7 as printed (model pins)",
                   "barycentric": "barycentric projection", "boneheat": "bone heat (Pinocchio's)"}
 _FINGERS = ("thumb", "index", "middle", "ring", "pinky")
@@ -228,16 +228,15 @@ def prepare_paper_stages(model, *, scan_verts=60_000, seed=SCAN_SEED, fit_option
     """Scan → fit → rigs (four sets of weights) → reshaper, and the truth to grade them by.
 
     The scan is ``make_synthetic_scan(seed, pose="mild")`` with 1 mm noise, two holes, the
-    soles cropped and a 20° turn, written to PLY and read back as any scan is. A fit that
-    fails its quality check is recorded (``fit.passed``), not fatal, so that a small model
-    still draws every figure.
+    soles cropped and a 20° turn, written to PLY and read back as any scan is. The stages are
+    :class:`scapekit.pipeline.Pipeline`'s with ``throw=False``: a fit that fails its quality
+    check is recorded (``fit.passed``), not fatal, so that a small model still draws every
+    figure. The baselines' rigs are made beside the pipeline's harmonic one.
     """
     import tempfile
 
-    from .fit import FitOptions, fit_scan
-    from .reshape import Reshaper, load_or_build_regression
+    from .pipeline import Pipeline
     from .rig import harmonic_weights, interpolation_matrix, rig_scan
-    from .scan import load_scan
     from .synthetic import make_synthetic_scan
 
     say = progress or (lambda message: None)
@@ -251,13 +250,15 @@ def prepare_paper_stages(model, *, scan_verts=60_000, seed=SCAN_SEED, fit_option
     syn = make_synthetic_scan(seed, pose="mild", target_verts=scan_verts, noise_mm=1.0, holes=2,
                               crop_soles_mm=10, yaw=0.35)
     with tempfile.TemporaryDirectory(prefix="scapekit-figures-") as folder:
-        scan = load_scan(syn.write(Path(folder) / "scan.ply"))
+        pipeline = Pipeline(syn.write(Path(folder) / "scan.ply"), model=model, fit_options=fit_options,
+                            throw=False, progress=say)
+        scan = pipeline.scan
     lap("scan_s")
     say(f"scan (synthetic, seed {seed}, mild pose): {scan.n_scan_verts:,} vertices")
-    fit = fit_scan(scan, model, options=fit_options or FitOptions())
+    fit = pipeline.fit
     lap("fit_s")
-    say(f"fit: {fit.summary()}")
-    rigs = {m: rig_scan(scan, fit, model, method=m, throw=False) for m in WEIGHT_METHODS}
+    rigs = {"harmonic": pipeline.rig, **{m: rig_scan(scan, fit, model, method=m, throw=False)
+                                         for m in WEIGHT_METHODS if m != "harmonic"}}
     printed = harmonic_weights(scan.vertices, scan.faces, fit.vertices, model.faces, model.weights,
                                pairing="model")
     rigs["eq7_printed"] = dataclasses.replace(rigs["harmonic"], weights=printed.weights.astype(np.float32),
@@ -269,8 +270,7 @@ def prepare_paper_stages(model, *, scan_verts=60_000, seed=SCAN_SEED, fit_option
     true_body = scan.frame.to_model(syn.model_to_file(syn.true_vertices_model_frame))
     P, _ = interpolation_matrix(scan.vertices, true_body, model.faces)
     true_weights = np.asarray(P @ model.weights)
-    reshaper = Reshaper(scan, fit, model, load_or_build_regression(model, progress=say),
-                        rigs["harmonic"], throw=False)
+    reshaper = pipeline.reshaper  # on rigs["harmonic"]
     lap("reshaper_s")
     return PaperStages(model, scan, fit, rigs, true_joints, true_weights, reshaper, timings)
 

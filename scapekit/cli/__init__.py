@@ -1,0 +1,96 @@
+"""The ``scapekit`` command line.
+
+Exit codes: 0 success, 2 bad input (one line saying what is wrong and what to do), 1 an
+internal failure. ``--debug`` (before or after the command) shows the traceback of either.
+Defects in a scan that are worked around are printed as ``scapekit: warning: ...`` lines on
+stderr; no output file is left behind by a command that fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import traceback
+import warnings
+
+from ..errors import ScapekitError
+from .model_commands import add_demo, add_figures, add_model, cmd_demo, cmd_figures, cmd_model
+from .scan_commands import add_fit, add_reshape, add_rig, add_stimuli, cmd_fit, cmd_reshape, cmd_rig, cmd_stimuli
+
+__all__ = ["build_parser", "main", "run", "cmd_model", "cmd_demo", "cmd_fit", "cmd_rig", "cmd_reshape",
+           "cmd_stimuli", "cmd_figures"]
+
+#: The commands, in the order ``scapekit --help`` lists them (the pipeline's order). Each adds
+#: its parser; the commands themselves live in one module per group.
+COMMANDS = (add_model, add_demo, add_fit, add_rig, add_reshape, add_stimuli, add_figures)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="scapekit", description=__doc__.splitlines()[0])
+    parser.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in COMMANDS:
+        add(sub)
+    for p in sub.choices.values():  # `scapekit fit SCAN --debug` works as well
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    return parser
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"scapekit: warning: {' '.join(str(message).split())}", file=sys.stderr, flush=True)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    with warnings.catch_warnings():
+        if not args.debug:
+            warnings.showwarning = _one_line_warning
+        try:
+            return args.func(args)
+        except ScapekitError as exc:
+            if args.debug:
+                traceback.print_exc()
+            print(f"scapekit: error: {' '.join(str(exc).split())}", file=sys.stderr)
+            return 2
+        except MemoryError:
+            if args.debug:
+                traceback.print_exc()
+            print("scapekit: error: out of memory; decimate the scan or lower --max-faces",
+                  file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print("scapekit: interrupted", file=sys.stderr)
+            return 130
+        except Exception as exc:  # an internal failure, not the user's
+            if args.debug:
+                traceback.print_exc()
+            print(f"scapekit: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
+                  "(rerun with --debug for the traceback)", file=sys.stderr)
+            return 1
+
+
+#: Commands that run in this one process and have written and closed every output when
+#: ``main`` returns (``stimuli`` may leave worker processes or a Dask client to shut down).
+_FAST_EXIT = {"model", "demo", "fit", "rig", "reshape", "figures"}
+
+
+def run() -> None:
+    """The ``scapekit`` command: :func:`main`, then exit.
+
+    After a single-process command the interpreter's own teardown (freeing the model, JAX's
+    runtime) takes ~0.45 s of a ~6 s ``scapekit fit``; every file is written atomically and
+    closed by then, so the streams are flushed and the process ends at once.
+    """
+    code = main()
+    command = next((a for a in sys.argv[1:] if not a.startswith("-")), None)
+    if command not in _FAST_EXIT:
+        sys.exit(code)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+if __name__ == "__main__":
+    run()
