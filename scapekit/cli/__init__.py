@@ -15,15 +15,16 @@ import traceback
 import warnings
 
 from ..errors import ScapekitError
+from .cache_commands import add_cache, cmd_cache
 from .model_commands import add_demo, add_figures, add_model, cmd_demo, cmd_figures, cmd_model
 from .scan_commands import add_fit, add_reshape, add_rig, add_stimuli, cmd_fit, cmd_reshape, cmd_rig, cmd_stimuli
 
 __all__ = ["build_parser", "main", "run", "cmd_model", "cmd_demo", "cmd_fit", "cmd_rig", "cmd_reshape",
-           "cmd_stimuli", "cmd_figures"]
+           "cmd_stimuli", "cmd_figures", "cmd_cache"]
 
 #: The commands, in the order ``scapekit --help`` lists them (the pipeline's order). Each adds
 #: its parser; the commands themselves live in one module per group.
-COMMANDS = (add_model, add_demo, add_fit, add_rig, add_reshape, add_stimuli, add_figures)
+COMMANDS = (add_model, add_demo, add_fit, add_rig, add_reshape, add_stimuli, add_figures, add_cache)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,7 +74,7 @@ def main(argv=None) -> int:
 
 #: Commands that run in this one process and have written and closed every output when
 #: ``main`` returns (``stimuli`` may leave worker processes or a Dask client to shut down).
-_FAST_EXIT = {"model", "demo", "fit", "rig", "reshape", "figures"}
+_FAST_EXIT = {"model", "demo", "fit", "rig", "reshape", "figures", "cache"}
 
 
 def run() -> None:
