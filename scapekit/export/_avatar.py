@@ -32,14 +32,24 @@ class AvatarParts:
     texture: np.ndarray | None = None
     vertex_colors: np.ndarray | None = None
     animate: bool = True
+    support: dict | None = None
 
     @classmethod
-    def from_rig(cls, scan, rig, *, animate=True) -> "AvatarParts":
+    def from_rig(cls, scan, rig, *, animate=True, keep_support=False) -> "AvatarParts":
+        """The parts of ``scan`` rigged by ``rig``; ``keep_support`` adds what the scan stood on
+        (``scan.support``, removed by the loader) as an unskinned part, where it stood."""
         texture = None if scan.texture is None else np.asarray(scan.texture)
+        shift = np.asarray(scan.frame.translation, dtype=np.float64)
+        support = getattr(scan, "support", None) if keep_support else None
+        if support is not None:
+            support = {"vertices": np.asarray(support.vertices) - shift, "faces": support.faces,
+                       "uvs": support.uvs, "vertex_colors": support.vertex_colors,
+                       "name": f"scan {support.kind}"}
         return cls(faces=np.asarray(scan.faces), bone_names=tuple(rig.bone_names),
                    parents=np.asarray(rig.parents), bone_rotations=np.asarray(rig.bone_rotations),
-                   weights=np.asarray(rig.weights), shift=np.asarray(scan.frame.translation, dtype=np.float64),
-                   uvs=scan.uvs, texture=texture, vertex_colors=scan.vertex_colors, animate=animate)
+                   weights=np.asarray(rig.weights), shift=shift,
+                   uvs=scan.uvs, texture=texture, vertex_colors=scan.vertex_colors, animate=animate,
+                   support=support)
 
 
 def _animations(parts: AvatarParts, joints):
@@ -66,7 +76,7 @@ def write_avatar(path, parts: AvatarParts, vertices, joints, *, name="scapekit a
     return write_glb(path, vertices, parts.faces, bone_names=list(parts.bone_names), parents=parts.parents,
                      joint_positions=joints, bone_rotations=parts.bone_rotations, weights=parts.weights,
                      uvs=parts.uvs, texture=parts.texture, vertex_colors=parts.vertex_colors,
-                     animations=animations, name=name)
+                     animations=animations, name=name, static=parts.support)
 
 
 def write_fit(path, fit, model):

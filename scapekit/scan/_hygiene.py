@@ -130,13 +130,16 @@ def _shared_normals(points, welded, faces, rotation):
 
 
 def _surface(path, points, faces, welded, warn_duplicates):
-    """``(faces, cross, warnings)``: the triangles that make the surface, their edge cross
-    products (``(v1 - v0) x (v2 - v0)``), and one warning per defect worked around.
+    """``(faces, cross, warnings, figures)``: the triangles that make the surface, their edge
+    cross products (``(v1 - v0) x (v2 - v0)``), one warning per defect worked around, and
+    ``(piece, big)`` for :func:`_check_figures` (each returned face's connected piece, and the
+    pieces holding more than a fifth of the surface).
 
     Zero-area triangles and repeats (the same three welded corners, in either winding) are
     left out of the returned faces (which normals and area weights use); duplicate
-    vertices, non-manifold edges and loose specks are reported. Several body-sized pieces
-    side by side (two people) are refused: no fit of one body can explain them.
+    vertices, non-manifold edges and loose specks are reported. The loader refuses several
+    body-sized pieces side by side (two people) with :func:`_check_figures`, once a support
+    (a floor is such a piece) is removed.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -147,7 +150,7 @@ def _surface(path, points, faces, welded, warn_duplicates):
         warnings.append(f"{path}: {len(points) - n_unique:,} vertices repeat others at the same "
                         "position (an unwelded mesh); each such set shares one normal")
     if not len(faces):
-        return faces, np.zeros((0, 3)), warnings
+        return faces, np.zeros((0, 3)), warnings, (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
     corners = inverse[faces]
     cross = _cross_products(points, faces)
     # the rig's rule (scapekit.geometry.usable_faces): no area, or two corners at one position
@@ -185,8 +188,8 @@ def _surface(path, points, faces, welded, warn_duplicates):
         warnings.append(f"{path}: {len(specks):,} loose pieces apart from the body "
                         f"({100 * share[specks].sum():.2g}% of the surface): scanner dust? The fit "
                         "down-weights them; they stay in the mesh")
-    _check_figures(path, points, faces[keep], piece, pieces[share[pieces] > _FIGURE_SHARE])
-    return faces[keep], cross[keep], warnings
+    figures = (piece, pieces[share[pieces] > _FIGURE_SHARE])
+    return faces[keep], cross[keep], warnings, figures
 
 
 def _check_figures(path, points, faces, piece, big):

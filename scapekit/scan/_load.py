@@ -22,9 +22,9 @@ from .._units import UNIT_SCALES, UP_ROTATIONS
 from ..errors import BadInputError
 from ._formats import _check_declared_faces, _check_file, _missing_obj_files, read
 from ._frame import _detect_up, model_frame, scale_and_units
-from ._hygiene import (_FLIPPED, MIN_FACES, _check_geometry, _outwardness, _shared_normals, _surface,
-                       _usable_texture, _vertex_areas, _weld)
-from ._supports import find_support
+from ._hygiene import (_FLIPPED, MIN_FACES, _check_figures, _check_geometry, _outwardness,
+                       _shared_normals, _surface, _usable_texture, _vertex_areas, _weld)
+from ._supports import find_support, floor_up
 from ._types import RawMesh, Scan, Support
 
 __all__ = ["load_scan"]
@@ -132,8 +132,8 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     colors = raw.colors
     welded = _weld(points)
     # STL has one vertex per corner, a textured mesh one per UV at seams: duplicates by design
-    surface, cross, warnings = _surface(path, points, faces, welded,
-                                        warn_duplicates=file_type != "stl" and uvs is None)
+    surface, cross, warnings, figures = _surface(path, points, faces, welded,
+                                                 warn_duplicates=file_type != "stl" and uvs is None)
     warnings = list(raw.warnings) + warnings + texture_warnings
     if not is_point_cloud and len(surface) < MIN_FACES:
         raise BadInputError(
@@ -152,12 +152,23 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
         "end_spread_ratio": None,
     }
     if up is None:
-        up, detected["end_spread_ratio"] = _detect_up(path, points, weights)
+        up = floor_up(points, surface, cross) if find_supports else None
+        if up is not None:
+            detected["up"] = "floor"
+        else:
+            try:
+                up, detected["end_spread_ratio"] = _detect_up(path, points, weights)
+            except BadInputError:
+                _check_figures(path, points, surface, *figures)  # two people say so first
+                raise
     rotation = UP_ROTATIONS[up]
     outward = -1.0 if _outwardness(points, surface, cross, weights) < _FLIPPED else 1.0
 
     found = find_support(points @ rotation.T, surface, outward) if find_supports else None
     keep = None if found is None else np.flatnonzero(~found["vertices"])
+    on_body = slice(None) if found is None else ~found["vertices"][surface].any(axis=1)
+    pieces = figures[0][on_body]
+    _check_figures(path, points, surface[on_body], pieces, np.intersect1d(figures[1], pieces))
     body = _Body(points, faces, surface, cross, weights, uvs, colors, welded, keep)
     if keep is not None and len(body.surface) < MIN_FACES:
         raise BadInputError(f"{path}: once the {found['kind']} under it is removed, only "
@@ -174,6 +185,8 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     if units == "km" and detected["units"] == "detected":
         warnings.append(f"{path}: the scan is in kilometres ({body_height:.4g} km tall), an "
                         "unusual unit; scaled to metres (pass units= if that is wrong)")
+    if found is not None:  # the body's winding, not the support's (a big floor swings it)
+        outward = -1.0 if _outwardness(body.points, body.surface, body.cross, body.weights) < _FLIPPED else 1.0
     frame = model_frame(body.points, body.weights, scale, up)
     vertices = frame.to_model(body.points)
     # a proper rotation and a positive scale turn file-frame face normals into model-frame ones
@@ -207,7 +220,7 @@ class _Body:
     def __init__(self, points, faces, surface, cross, weights, uvs, colors, welded, keep):
         if keep is None:
             self.points, self.faces, self.surface, self.weights = points, faces, surface, weights
-            self.uvs, self.colors, self.welded = uvs, colors, welded
+            self.uvs, self.colors, self.welded, self.cross = uvs, colors, welded, cross
             return
         new = np.full(len(points), -1, dtype=np.int64)
         new[keep] = np.arange(len(keep))
@@ -216,7 +229,8 @@ class _Body:
         self.points = points[keep]
         self.faces = new[faces[whole]]
         self.surface = new[surface[kept]]
-        self.weights = _vertex_areas(self.points, self.surface, cross[kept])
+        self.cross = cross[kept]
+        self.weights = _vertex_areas(self.points, self.surface, self.cross)
         self.uvs = None if uvs is None else uvs[keep]
         self.colors = None if colors is None else colors[keep]
         self.welded = _weld(self.points)

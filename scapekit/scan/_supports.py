@@ -21,6 +21,11 @@ extent ``H`` along it, so the rule holds in any unit):
 3. Support vertices: those whose every face is a support face (a vertex where feet join a
    plinth, shared by both, stays with the body); in a point cloud, points below the top.
 
+A floor wider than the person is tall makes a horizontal axis the scan's longest, which
+fools the up-axis cue (:mod:`._frame`), so :func:`floor_up` looks first for a sheet: flat faces
+at one end of an axis holding at least 5 % of the square of the scan's largest extent and
+spanning half of it; their normal is then the up axis, pointing away from the sheet.
+
 Its kind, from its shape: thinner than 1 % of ``H``, a floor; a round footprint (its convex
 hull fills under 86 % of its bounding box), a turntable; else a plinth.
 """
@@ -29,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["find_support"]
+__all__ = ["find_support", "floor_up"]
 
 _BAND = 0.35  # the top is searched in this lowest fraction of the extent
 _BIN = 0.005  # height bins for the top, fraction of the extent
@@ -52,7 +57,8 @@ def find_support(points: np.ndarray, faces: np.ndarray, outward: float = 1.0):
     faces : (n_faces, 3) int array
         Its triangles ((0, 3) for a point cloud: a point cloud's support is not searched).
     outward : float
-        +1 when the faces are wound outward, -1 when inside out (from the loader's check).
+        +1 when the faces are wound outward, -1 when inside out: used only when the scan's
+        upper part (above the lowest 35 %), whose winding decides, has no faces.
 
     Returns
     -------
@@ -73,10 +79,12 @@ def find_support(points: np.ndarray, faces: np.ndarray, outward: float = 1.0):
     low_faces = np.flatnonzero(lowest < low + _BAND * extent)
     corner_y = corner_y[low_faces]
     tri = points[faces[low_faces]]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]) * outward
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     length = np.linalg.norm(cross, axis=1)
     area = 0.5 * length
     up = np.divide(cross[:, 1], length, out=np.zeros(len(low_faces)), where=length > 0)
+    # which way a face points is told by the winding of the scan's upper part, all body
+    up *= _winding(points, faces, y, low + _BAND * extent, outward)
     top = _top(tri, corner_y, area, up, low, extent)
     if top is None:
         return None
@@ -94,6 +102,21 @@ def find_support(points: np.ndarray, faces: np.ndarray, outward: float = 1.0):
         return None
     return {"vertices": support_vertex, "faces": support_face, "top": top,
             "kind": _kind(points[support_vertex], top, extent)}
+
+
+def _winding(points, faces, y, above, fallback):
+    """+1 when the faces wholly above ``above`` (the body) are wound outward, -1 inside out:
+    the sign of the area-weighted cosine between face normals and the centroid-to-face
+    direction (the loader's test, on the body alone: a big floor would swing it)."""
+    body = faces[np.minimum(np.minimum(y[faces[:, 0]], y[faces[:, 1]]), y[faces[:, 2]]) > above]
+    if not len(body):
+        return fallback
+    tri = points[body]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    centres = tri.mean(axis=1)
+    area = np.linalg.norm(cross, axis=1)
+    away = centres - area @ centres / max(area.sum(), 1e-300)
+    return 1.0 if np.einsum("ij,ij->", cross, away) >= 0 else -1.0
 
 
 def _top(tri, corner_y, area, up, low, extent):
@@ -129,3 +152,37 @@ def _kind(points, top, extent) -> str:
     except (QhullError, ValueError):
         return "plinth"
     return "turntable" if hull / box < _ROUND else "plinth"
+
+
+_SHEET_AREA = 0.05  # a floor sheet's flat area, fraction of the largest extent squared
+_SHEET_SPAN = 0.5  # and its span, fraction of the largest extent
+_SHEET_END = 0.02  # it lies within this fraction of the axis's extent from one end
+
+
+def floor_up(points: np.ndarray, faces: np.ndarray, cross: np.ndarray) -> str | None:
+    """The up axis a floor sheet says (``"y"``, ``"-z"`` ...), or None when there is none.
+
+    ``cross`` are the faces' edge cross products; the sheet's winding does not matter, only
+    which end of its axis it lies at (the feet's end).
+    """
+    if not len(faces):
+        return None
+    length = np.linalg.norm(cross, axis=1)
+    largest = float(np.ptp(points, axis=0).max())
+    best = None
+    for axis in range(3):
+        flat = np.abs(cross[:, axis]) > _FLAT * length
+        if not flat.any():
+            continue
+        coordinate = points[faces[flat], axis].mean(axis=1)
+        low, high = points[:, axis].min(), points[:, axis].max()
+        for end, near in (("low", coordinate < low + _SHEET_END * (high - low)),
+                          ("high", coordinate > high - _SHEET_END * (high - low))):
+            area = 0.5 * length[flat][near].sum()
+            if area < _SHEET_AREA * largest ** 2:
+                continue
+            corners = points[faces[flat][near].ravel()]
+            span = np.ptp(np.delete(corners, axis, axis=1), axis=0).max()
+            if span >= _SHEET_SPAN * largest and (best is None or area > best[0]):
+                best = (area, "xyz"[axis] if end == "low" else f"-{'xyz'[axis]}")
+    return None if best is None else best[1]

@@ -153,7 +153,7 @@ class Scan:
         The file's axis that points up: ``"y"``, ``"-y"``, ``"z"``, ``"-z"``, ``"x"``, ``"-x"``.
     detected : dict
         How ``units`` and ``up`` were chosen: ``"units"`` and ``"up"`` are ``"detected"`` or
-        ``"given"``; ``"extents"`` the (x, y, z) extents in file units; ``"end_spread_ratio"``
+        ``"given"`` (``up`` also ``"floor"``: the normal of a floor sheet); ``"extents"`` the (x, y, z) extents in file units; ``"end_spread_ratio"``
         the head/feet cue (feet-end over head-end spread, > 1.1 when the sign of ``up`` was
         detected, None when ``up`` was given). ``"units"`` is ``"height"`` when a known
         stature set the scale, ``"file"`` when the file declared its unit (COLLADA).

@@ -20,7 +20,7 @@ SKIN_COLOUR = [0.745, 0.413, 0.283, 1.0]
 
 def write_glb(path, vertices, faces, *, bone_names, parents, joint_positions, weights,
               bone_rotations=None, uvs=None, texture=None, vertex_colors=None,
-              animations=None, max_influences=4, name="scapekit avatar"):
+              animations=None, max_influences=4, name="scapekit avatar", static=None):
     """Write a skinned avatar as one binary glTF 2.0 file (``.glb``).
 
     Parameters
@@ -63,6 +63,11 @@ def write_glb(path, vertices, faces, *, bone_names, parents, joint_positions, we
         Joints kept per vertex.
     name : str
         Name of the mesh and its node.
+    static : dict, optional
+        An unskinned part drawn beside the avatar (what a scan stood on: a floor, a plinth):
+        ``{"vertices": (k, 3) metres, "faces": (f, 3), "uvs": (k, 2) or None,
+        "vertex_colors": (k, 3|4) or None, "name": str}``, in the avatar's material (its
+        texture when ``uvs`` are given). It does not move with the skeleton.
 
     Returns
     -------
@@ -96,6 +101,8 @@ def write_glb(path, vertices, faces, *, bone_names, parents, joint_positions, we
     buf.gltf.asset = g.Asset(generator="scapekit", version="2.0")
     _add_mesh(buf, glb, name)
     _add_skeleton(buf, glb, name)
+    if static is not None:
+        _add_static(buf, glb, static)
     _add_animations(buf, glb.clips)
     buf.gltf.buffers.append(g.Buffer(byteLength=buf.length))
     buf.gltf.set_binary_blob(buf.blob())
@@ -171,6 +178,33 @@ def _add_skeleton(buf: Buffer, glb: GlbInputs, name: str) -> None:
                              skeleton=roots[0]))
     gltf.scenes.append(g.Scene(name=name, nodes=roots + [len(names)]))
     gltf.scene = 0
+
+
+def _add_static(buf: Buffer, glb: GlbInputs, static: dict) -> None:
+    """An unskinned mesh (node, mesh, one primitive in material 0) added to the scene."""
+    from ..._checks import as_array, as_faces, as_points
+
+    g = buf.g
+    vertices = as_points(static["vertices"], "static vertices")
+    faces = as_faces(static["faces"], len(vertices), "static faces")
+    attributes = g.Attributes(
+        POSITION=buf.accessor(vertices.astype(np.float32), target=ARRAY_BUFFER, bounds=True),
+        NORMAL=buf.accessor(vertex_normals(vertices, faces, fallback=(0.0, 1.0, 0.0))
+                            .astype(np.float32), target=ARRAY_BUFFER))
+    if static.get("uvs") is not None and glb.uvs is not None:
+        uvs = as_array(static["uvs"], "static uvs", (len(vertices), 2))
+        attributes.TEXCOORD_0 = buf.accessor(np.column_stack([uvs[:, 0], 1.0 - uvs[:, 1]])
+                                             .astype(np.float32), target=ARRAY_BUFFER)
+    colours = static.get("vertex_colors")
+    if colours is not None and glb.colours is not None:
+        attributes.COLOR_0 = buf.accessor(np.asarray(colours, dtype=np.uint8), target=ARRAY_BUFFER,
+                                          normalized=True)
+    index_type = np.uint16 if len(vertices) < 65535 else np.uint32
+    indices = buf.accessor(faces.ravel().astype(index_type), target=ELEMENT_ARRAY_BUFFER)
+    buf.gltf.meshes.append(g.Mesh(name=static.get("name", "static"), primitives=[
+        g.Primitive(attributes=attributes, indices=indices, material=0)]))
+    buf.gltf.nodes.append(g.Node(name=static.get("name", "static"), mesh=len(buf.gltf.meshes) - 1))
+    buf.gltf.scenes[0].nodes.append(len(buf.gltf.nodes) - 1)
 
 
 def _add_animations(buf: Buffer, clips: list) -> None:
