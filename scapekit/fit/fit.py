@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 
 from ..geometry import vertex_normals
 from .correspondences import Pairs, compatible_pairs
-from .solver import (POSE_BONES, FitWeights, initial_params, posed_model, solve_pose, solve_shape,
+from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
                      sparse_weights)
 
 __all__ = ["FitOptions", "fit_points"]
@@ -131,7 +131,8 @@ class _Fitter:
         self.faces = np.asarray(model.faces)
         self.dtype = self.jm.mean_vertices.dtype
         names = list(model.bone_names)
-        self.pose_bones = [b for b in POSE_BONES if b in names]
+        bones = pose_bones(names)  # (this skeleton's bone, its game_engine name)
+        self.pose_bones = [b for b, _ in bones]
         self.pose_index = jnp.asarray([names.index(b) for b in self.pose_bones])
         self.points = np.asarray(points, dtype=np.float64)
         self.normals = None if normals is None else np.asarray(normals, dtype=np.float64)
@@ -143,7 +144,7 @@ class _Fitter:
         w = options.weights
         extremity = ("hand", "foot", "ball", "neck", "head")
         sigma = []
-        for b in self.pose_bones:
+        for _, b in bones:
             if b.startswith(("calf", "lowerarm")):
                 sigma.append([w.pose, w.hinge, w.hinge])   # hinges bend about local X
             elif b.startswith(extremity):
@@ -314,7 +315,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
         if model.skeleton in [p["skeleton"] for p in template.poses.values()]:
             full = template.pose_axis_angles("t-pose", model.skeleton)
     if full is not None:
-        pose_init["t-pose"] = np.asarray(full)[[names.index(b) for b in POSE_BONES if b in names]]
+        pose_init["t-pose"] = np.asarray(full)[[names.index(b) for b, _ in pose_bones(names)]]
     tic = time.perf_counter()
     tree = cKDTree(points)
     params, history, info = fit_points(model, points, normals, options=options,

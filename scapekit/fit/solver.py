@@ -40,7 +40,7 @@ import optimistix as optx
 from .._jax import saved_program
 from ..model.jax_model import MorphableModel, axis_angle_to_matrix, forward_kinematics
 
-__all__ = ["FitWeights", "POSE_BONES", "initial_params", "posed_model", "solve_pose", "solve_shape",
+__all__ = ["FitWeights", "POSE_BONES", "pose_bones", "initial_params", "posed_model", "solve_pose", "solve_shape",
            "sparse_weights"]
 
 #: Bones the fit poses (game_engine names). Fingers stay at rest: a scan rarely resolves them.
@@ -55,6 +55,26 @@ POSE_BONES = (
     "thigh_l", "calf_l", "foot_l",
     "thigh_r", "calf_r", "foot_r",
 )
+#: The same bones in the other skeletons a model can be built with (position for position;
+#: Mixamo's three spine bones sit a vertebra higher than game_engine's, which is no matter for
+#: which bones are free to turn).
+POSE_BONE_ALIASES = {
+    "mixamo": tuple(f"mixamorig:{b}" for b in (
+        "Spine", "Spine1", "Spine2", "Neck", "Head",
+        "LeftShoulder", "LeftArm", "LeftForeArm", "RightShoulder", "RightArm", "RightForeArm",
+        "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot")),
+}
+
+
+def pose_bones(bone_names) -> list[tuple[str, str]]:
+    """``(bone, game_engine name)`` of each :data:`POSE_BONES` bone the skeleton has: the
+    game_engine names themselves, or their :data:`POSE_BONE_ALIASES` (e.g. Mixamo's)."""
+    names = set(bone_names)
+    pairs = [(b, b) for b in POSE_BONES if b in names]
+    for aliases in POSE_BONE_ALIASES.values():
+        if not pairs:
+            pairs = [(a, b) for a, b in zip(aliases, POSE_BONES) if a in names]
+    return pairs
 
 
 @dataclass(frozen=True)
