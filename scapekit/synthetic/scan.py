@@ -39,10 +39,36 @@ UNITS = {u: UNIT_SCALES[u] for u in ("m", "dm", "cm", "mm")}
 _STREAMS = ("pose", "yaw", "retopo", "degrade")
 
 
+@dataclass(frozen=True)
+class _TruthFields:
+    """The ground truth of a synthetic scan, declared once: the fields :class:`SyntheticTruth`
+    saves and :class:`SyntheticScan` holds beside its mesh (documented there)."""
+
+    true_vertices_model_frame: np.ndarray
+    true_joints: np.ndarray
+    pose: np.ndarray
+    body_rest: np.ndarray
+    rest_joints: np.ndarray
+    parameters: np.ndarray
+    parameter_names: tuple[str, ...]
+    seed: int
+    units: str
+    up: str
+    yaw: float
+    description: str = ""
+    skeleton: str = "game_engine"
+
 
 @dataclass(frozen=True)
-class SyntheticScan:
-    """A synthetic raw scan and the ground truth it was made from.
+class SyntheticTruth(_TruthFields, Stage, stage="synthetic_truth", schema=SCHEMA_VERSION):
+    """What a synthetic scan was made from, without the scan mesh: the truth fields of
+    :class:`SyntheticScan` (see there), saved by ``save`` / loaded by ``load``
+    (:class:`scapekit._stage.Stage`: every field)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SyntheticScan(_TruthFields):
+    """A synthetic raw scan and the ground truth it was made from (construct it by keyword).
 
     Attributes
     ----------
@@ -78,19 +104,6 @@ class SyntheticScan:
 
     vertices: np.ndarray
     faces: np.ndarray
-    true_vertices_model_frame: np.ndarray
-    true_joints: np.ndarray
-    pose: np.ndarray
-    body_rest: np.ndarray
-    rest_joints: np.ndarray
-    parameters: np.ndarray
-    parameter_names: tuple[str, ...]
-    seed: int
-    units: str
-    up: str
-    yaw: float
-    description: str = ""
-    skeleton: str = "game_engine"
 
     @property
     def n_scan_verts(self) -> int:
@@ -126,27 +139,6 @@ class SyntheticScan:
         """Save the ground truth (not the scan mesh) as a scapekit ``.npz`` stage file
         (:class:`SyntheticTruth`; read it with :func:`load_truth` or ``SyntheticTruth.load``)."""
         return self.truth.save(path)
-
-
-@dataclass(frozen=True)
-class SyntheticTruth(Stage, stage="synthetic_truth", schema=SCHEMA_VERSION):
-    """What a synthetic scan was made from, without the scan mesh: the fields of
-    :class:`SyntheticScan` of the same names (see there), saved by ``save`` / loaded by ``load``
-    (:class:`scapekit._stage.Stage`: every field)."""
-
-    true_vertices_model_frame: np.ndarray
-    true_joints: np.ndarray
-    pose: np.ndarray
-    body_rest: np.ndarray
-    rest_joints: np.ndarray
-    parameters: np.ndarray
-    parameter_names: tuple[str, ...]
-    seed: int
-    units: str
-    up: str
-    yaw: float
-    description: str = ""
-    skeleton: str = "game_engine"
 
 
 def load_truth(path: str | os.PathLike) -> dict:
