@@ -24,6 +24,15 @@ import time
 from pathlib import Path
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and of every child process it has waited for (the writers,
+    their ffmpeg, the Dask workers)."""
+    import resource
+
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
 def _hashes(folder: Path) -> dict:
     return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
 
@@ -65,20 +74,23 @@ def main(argv=None):
     rendering = StimulusRendering(views=("front", "left"), resolution=1024, look="scan",
                                   clip=None if args.clip == "none" else args.clip, duration=4.0, fps=24)
 
-    tic = time.perf_counter()
+    tic, cpu0 = time.perf_counter(), _cpu_s()
     scan = load_scan(scan_path)
     fit = fit_scan(scan, model)
     rig = rig_scan(scan, fit, model, throw=False)
     reshaper = Reshaper(scan, fit, model, regression, rig, throw=False)
     parts = AvatarParts.from_rig(scan, rig)
-    setup_s = time.perf_counter() - tic
+    setup_s, setup_cpu = time.perf_counter() - tic, _cpu_s() - cpu0
     local = root / "local"
-    t = time.perf_counter()
+    t, cpu1 = time.perf_counter(), _cpu_s()
     rows = make_stimuli(reshaper, parts, grids, local, workers=args.workers, rendering=rendering)
-    batch_s = time.perf_counter() - t
+    batch_s, batch_cpu = time.perf_counter() - t, _cpu_s() - cpu1
     total_s = time.perf_counter() - tic
+    load = os.getloadavg()[0]
     result = {"verts": scan.n_scan_verts, "variants": len(rows), "setup_s": round(setup_s, 1),
               "local_batch_s": round(batch_s, 1), "total_s": round(total_s, 1), "target_s": 90,
+              "setup_cpu_s": round(setup_cpu, 1), "batch_cpu_s": round(batch_cpu, 1),
+              "load_average_1min": round(load, 1),
               "files_per_variant": sum(k.endswith("_sha256") for k in rows[0]), "cores": os.cpu_count()}
     if not args.no_dask:
         from distributed import Client, LocalCluster
@@ -97,6 +109,9 @@ def main(argv=None):
           f"{total_s:.1f} s (fit+rig+reshaper {setup_s:.1f} s, batch {batch_s:.1f} s on {args.workers} local "
           f"processes; target 90 s)" + (f"; Dask {result['dask_batch_s']:.1f} s, identical bytes: "
                                         f"{result['local_equals_dask']}" if not args.no_dask else ""))
+    print(f"CPU: set-up {setup_cpu:.1f} s, batch {batch_cpu:.1f} s (all processes; the batch's work spread "
+          f"over 2 cores is {batch_cpu / 2:.1f} s); 1-minute load average at the end {load:.1f} on "
+          f"{os.cpu_count()} cores (other jobs make the wall times longer)")
     print(f"files in {local}")
     return 0 if total_s <= 90 and result.get("local_equals_dask", True) else 1
 

@@ -53,7 +53,7 @@ from scapekit.rig import rig_scan
 from scapekit.scan import load_scan
 from scapekit.synthetic import make_synthetic_scan
 from scapekit.viz import MeshViewer
-from scapekit.viz._render import render_views
+from scapekit.viz.render import render_views
 
 # %% [markdown]
 # ## Parameters
@@ -265,6 +265,36 @@ print(f"height +8: vertices moved {moved.min():.1f}–{moved.max():.1f} mm; sole
       f"{moved[reshaper.transfer.soles].mean():.2f} mm (the feet stay on the floor)")
 head = list(rig.bone_names).index("head")
 print(f"head joint: {rig.joints[head, 1]:.3f} m → {taller.joints[head, 1]:.3f} m")
+
+# %% [markdown]
+# ## 9. Stimuli a study can show
+#
+# `scapekit stimuli` renders every variant with `scapekit.viz.render`: one orthographic camera
+# per view for the whole set (same scale, same floor line), 3 × 3 supersampling, smooth shading
+# from vertex normals under a fixed key / fill / rim light rig, in the scan's own colours
+# (`look="scan"`) or a neutral clay. Here a small grid — height down the rows, weight across —
+# at 320² a picture; `describe()` is what a methods section reports.
+
+# %%
+from scapekit.viz.render import Renderer, frame_cameras, sheet  # noqa: E402
+
+centre = scan.vertices.mean(axis=0)
+cam = frame_cameras((scan.vertices - centre) @ upright + centre, ("front",), size=320)[0]
+renderer = Renderer(scan.faces, look="neutral")
+rows = []
+for dh in (-6.0, 0.0, 6.0):
+    row = []
+    for dw in (0.0, 3.0):
+        v = reshaper.reshape({"height": dh, "weight": dw}).vertices
+        row.append(renderer.image((v - v.mean(axis=0)) @ upright + v.mean(axis=0), cam))
+    rows.append(sheet(row))
+grid = np.concatenate(rows, axis=0)
+fig, ax = plt.subplots(figsize=(4.4, 6.6))
+ax.imshow(grid)
+ax.set(title="height −6 / 0 / +6 cm (rows), weight 0 / +3 cm (columns)")
+ax.axis("off")
+plt.show()
+print({k: renderer.describe()[k] for k in ("look", "antialiasing", "shading")})
 
 # %% [markdown]
 # ## Exercise

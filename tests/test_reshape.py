@@ -256,6 +256,43 @@ def test_stimuli_on_a_dask_cluster_match_local(reshaper, parts, tmp_path):
     assert _files(tmp_path / "local") == _files(tmp_path / "dask")
 
 
+def test_stimuli_clips_sheet_and_render_record(reshaper, parts, tmp_path):
+    """A walk clip (GIF) and a turntable clip (MP4) per variant, a sheet of three views; render.json
+    says how, and a rerun with other settings redoes the variants."""
+    import csv
+    import json
+
+    from PIL import Image
+
+    from scapekit.reshape.stimuli import StimulusRendering, make_stimuli
+
+    grids = [("height", [2.0])]
+    walk = StimulusRendering(views=("front", "left", "three_quarter"), resolution=(96, 128), sheet=True,
+                             look="neutral", background="transparent", clip="walk", clip_resolution=64, fps=8,
+                             duration=1.0, clip_format="gif")
+    out = tmp_path / "walk"
+    (row,) = make_stimuli(reshaper, parts, grids, out, workers=1, rendering=walk)
+    sheet = Image.open(out / row["png"])
+    assert sheet.size == (3 * 96 + 2 * 16, 128) and sheet.mode == "RGBA"
+    gif = Image.open(out / row["clip"])
+    assert gif.n_frames == 8
+    frames = []
+    for k in (0, 3):
+        gif.seek(k)
+        frames.append(np.asarray(gif.convert("RGB")))
+    assert not np.array_equal(*frames)                       # the body moves
+    record = json.loads((out / "render.json").read_text())
+    assert record["render_id"] == row["render_id"] and record["clip"]["kind"] == "walk"
+    assert [c["view"] for c in record["cameras"]] == ["front", "left", "three_quarter"]
+    assert record["stills"]["lights"]["lights"][0]["name"] == "key"
+    turn = StimulusRendering(views=("front",), resolution=96, clip="turntable", clip_resolution=64, fps=6,
+                             duration=1.0)
+    (again,) = make_stimuli(reshaper, parts, grids, out, workers=1, rendering=turn)
+    assert again["render_id"] != row["render_id"] and again["clip"].endswith("_turntable.mp4")
+    with (out / "manifest.csv").open() as handle:
+        assert [r["clip"] for r in csv.DictReader(handle)] == [again["clip"]]
+
+
 def test_stimuli_refuse_large_grids_and_bad_requests(reshaper, parts, tmp_path):
     from scapekit.reshape.stimuli import MAX_VARIANTS, make_stimuli
 

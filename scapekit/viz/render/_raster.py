@@ -1,7 +1,7 @@
 """The compiled kernel: a supersampled z-buffer rasteriser with deferred smooth shading.
 
-One call renders one frame, band by band (``BAND`` output rows at a time, so memory stays a
-few megabytes at any resolution):
+One call renders one frame, band by band (as many output rows as fit in ``BAND_BYTES``, so
+memory stays bounded at any resolution):
 
 1. **visibility** — every triangle overlapping the band is scanned over the sample centres of
    its bounding box; a sample is inside when its three barycentric coordinates are ≥ 0
@@ -26,8 +26,9 @@ import math
 import numpy as np
 from numba import njit
 
-#: output rows per band.
-BAND = 64
+#: bytes of sample buffers (depth float64 + triangle int32) one band may take: a band is as many
+#: output rows as fit (all of a 512² frame, ~140 rows of a 1024² one at 3 × 3).
+BAND_BYTES = 16_000_000
 
 
 @njit(cache=True, nogil=True)
@@ -244,10 +245,11 @@ def render_frame(xy, depth, faces, normals, colors, uvs, texture, mode, flat, li
         a, b, c = xy[faces[t, 0], 1], xy[faces[t, 1], 1], xy[faces[t, 2], 1]
         tri_lo[t] = int(math.ceil(min(a, b, c) - 0.5))
         tri_hi[t] = int(math.floor(max(a, b, c) - 0.5))
-    zbuf = np.empty((BAND * ss, SW))
-    ibuf = np.empty((BAND * ss, SW), np.int32)
-    for row0 in range(0, H, BAND):
-        rows = min(BAND, H - row0)
+    band = max(8, min(H, BAND_BYTES // (12 * SW * ss)))
+    zbuf = np.empty((band * ss, SW))
+    ibuf = np.empty((band * ss, SW), np.int32)
+    for row0 in range(0, H, band):
+        rows = min(band, H - row0)
         zb = zbuf[:rows * ss]
         ib = ibuf[:rows * ss]
         zb[:] = np.inf

@@ -278,7 +278,8 @@ def make_look(look, n_verts, *, uvs=None, texture=None, vertex_colors=None, warn
             return Look("scan", look, 1, flat, np.ascontiguousarray(srgb_to_linear(c)), dummy2,
                         np.zeros((1, 1, 3), np.float32), "vertex colours (interpolated)")
         if warn:
-            warnings.warn("--look scan: the scan has no texture and no vertex colours; rendering it neutral",
+            warnings.warn("look 'scan': the scan has no texture and no vertex colours; rendering it with the "
+                          "neutral look",
                           stacklevel=3)
         return Look("neutral", look, 0, flat, dummy3, dummy2, np.zeros((1, 1, 3), np.float32),
                     "uniform clay (the scan has no colours)")
