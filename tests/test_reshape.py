@@ -316,7 +316,15 @@ def test_cli_refuses_bad_requests_before_any_work(tmp_path, capsys):
              (["reshape", str(scan), "-o", str(tmp_path / "missing" / "o.glb"), "--set", "height=1"],
               "does not exist"),
              (["stimuli", str(scan), "-o", str(tmp_path / "s"), "--grid", "height=-100:100:1"], "--yes"),
-             (["stimuli", str(scan), "-o", str(tmp_path / "s")], "no variants")]
+             (["stimuli", str(scan), "-o", str(tmp_path / "s")], "no variants"),
+             (["stimuli", str(scan), "-o", str(tmp_path / "s"), "--grid", "height=1", "--views", "front,top"],
+              "valid views: front, back, left, right, three_quarter"),
+             (["stimuli", str(scan), "-o", str(tmp_path / "s"), "--grid", "height=1", "--look", "shiny"],
+              "valid looks: scan, neutral"),
+             (["stimuli", str(scan), "-o", str(tmp_path / "s"), "--grid", "height=1", "--resolution", "9000"],
+              "limit of 8192"),
+             (["stimuli", str(scan), "-o", str(tmp_path / "s"), "--grid", "height=1", "--clip", "turntable",
+               "--duration", "90"], "limit of 60 s")]
     for argv, message in cases:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip()
