@@ -33,6 +33,7 @@ dependencies:
     - pygltflib==1.16.5
     - pycollada==0.9.3
     - flatbuffers==26.12.11
+    - tqdm==4.70.1
     - numba==0.68.1
     - llvmlite==0.50.0
     - imageio-ffmpeg==0.8.2

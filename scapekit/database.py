@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ._stage import Stage
+from ._progress import steps
 from .assets import DM, Template, load_template
 from .errors import BadInputError
 
@@ -222,12 +223,14 @@ def target_weight_matrix(parameters: np.ndarray, names: tuple[str, ...],
 
 
 def synthesize_bodies(n_bodies: int, seed: int = 0, *, skeleton: str = "game_engine",
-                      template: Template | None = None, batch: int = 256) -> BodyDatabase:
+                      template: Template | None = None, batch: int = 256,
+                      progress=None) -> BodyDatabase:
     """Sample ``n_bodies`` MakeHuman bodies with their ground-truth joints.
 
     Deterministic: the same ``n_bodies`` and ``seed`` give the same bodies. Bodies are
     returned in the model frame with the template's offset, so they stand where MakeHuman
-    puts them (their soles move with the height targets).
+    puts them (their soles move with the height targets). ``progress`` (``True``, a callable
+    or a :class:`scapekit._progress.Progress`) reports the bodies as they are made.
 
     Examples
     --------
@@ -246,12 +249,14 @@ def synthesize_bodies(n_bodies: int, seed: int = 0, *, skeleton: str = "game_eng
     vertices = np.empty((n_bodies, n_verts, 3))
     heads = np.empty((n_bodies, rig.n_joints, 3))
     tails = np.empty((n_bodies, rig.n_joints, 3))
-    for start in range(0, n_bodies, batch):
-        points = template.targets.apply(template.points, weights[start:start + batch])
-        vertices[start:start + batch] = points[:, :n_verts]
-        for k, p in enumerate(points):
-            heads[start + k] = rig.heads(p)
-            tails[start + k] = rig.tails(p)
+    with steps(progress, total=n_bodies, desc="synthesizing bodies", unit="bodies") as step:
+        for start in range(0, n_bodies, batch):
+            points = template.targets.apply(template.points, weights[start:start + batch])
+            vertices[start:start + batch] = points[:, :n_verts]
+            for k, p in enumerate(points):
+                heads[start + k] = rig.heads(p)
+                tails[start + k] = rig.tails(p)
+            step(n=len(points))
     return BodyDatabase(
         vertices=vertices, joints=heads, tails=tails, skeleton=skeleton,
         parameters=parameters, parameter_names=names,

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .._progress import as_progress, steps
 from ..geometry import vertex_normals
 from .correspondences import Pairs, compatible_pairs
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
@@ -239,10 +240,17 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     trials = []
     yaws = _facing_yaws(fitter.points)
     arms_options = _arm_hypotheses(fitter.points, yaws[0], options.hypotheses)
+    arms_options = [a for a in arms_options if a == "rest" or a in fitter.pose_init]
+    with steps(progress, total=len(yaws) * len(arms_options) + options.max_rounds,
+               desc="fitting", unit="step") as step:
+        return _fit_rounds(fitter, options, yaws, arms_options, trials, history, tic, step)
+
+
+def _fit_rounds(fitter, options, yaws, arms_options, trials, history, tic, step):
+    """The hypothesis trials and the pose/shape rounds of :func:`fit_points`; ``step`` is
+    called once per trial and per round."""
     for yaw in yaws:
         for arms in arms_options:
-            if arms != "rest" and arms not in fitter.pose_init:
-                continue
             params = fitter.start(yaw, arms)
             for r in range(options.hypothesis_rounds):
                 params, pairs = fitter.pose_round(params, stiffness=0.3)
@@ -252,9 +260,8 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
             history.append({"stage": "hypothesis", "yaw_deg": float(np.degrees(yaw)), "arms": arms,
                             "mean_pair_mm": score, "compatible": share})
             trials.append((score / max(share, 1e-3), params, yaw, arms))
-            if progress:
-                progress(f"hypothesis yaw {np.degrees(yaw):6.1f}°, arms {arms:7s}: "
-                         f"{score:.1f} mm mean pair distance, {100 * share:.0f}% compatible")
+            step(f"hypothesis yaw {np.degrees(yaw):6.1f}°, arms {arms:7s}: "
+                 f"{score:.1f} mm mean pair distance, {100 * share:.0f}% compatible")
     trials.sort(key=lambda t: t[0])
     _, params, yaw, arms = trials[0]
     hypothesis_s = time.perf_counter() - tic
@@ -269,9 +276,8 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
         params = fitter.shape_round(params, pairs, prior_gain=gain, damping=options.shape_damping)
         score, share = _score(pairs)
         history.append({"stage": "fit", "round": round_, "mean_pair_mm": score, "compatible": share})
-        if progress:
-            progress(f"round {round_ + 1:2d}: {score:.2f} mm mean pair distance, "
-                     f"{100 * share:.0f}% pairs compatible")
+        step(f"round {round_ + 1:2d}: {score:.2f} mm mean pair distance, "
+             f"{100 * share:.0f}% pairs compatible")
         stalled = stalled + 1 if previous - score < options.tolerance_mm else 0
         previous = min(previous, score)
         if round_ + 1 >= options.min_rounds and stalled >= 2 and score < options.converged_mm:
@@ -302,6 +308,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     from .solver import posed_model
     from .stage import Fit, assess, surface_distances
 
+    progress = as_progress(progress)
     model = model or load_or_build_model(progress=progress)
     points = np.asarray(scan.vertices, dtype=np.float64)
     if len(points) < 500:

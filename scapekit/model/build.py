@@ -9,6 +9,7 @@ import numpy as np
 
 from .._cache import cache_dir as cache_dir  # noqa: F401 — where it used to live
 from .._cache import load_or_build
+from .._progress import as_progress, steps
 from ..assets import Template, bone_frame, load_template
 from ..database import BodyDatabase, synthesize_bodies
 from ..errors import BadInputError
@@ -23,7 +24,7 @@ DEFAULT_EXPLAINED = 0.998
 
 def build_model(database: BodyDatabase, *, template: Template | None = None,
                 skeleton: str = "game_engine", explained: float = DEFAULT_EXPLAINED,
-                max_components: int | None = None) -> ShapeModel:
+                max_components: int | None = None, progress=None) -> ShapeModel:
     """A :class:`ShapeModel` from bodies in the template's topology.
 
     Steps, in the paper's order:
@@ -44,6 +45,8 @@ def build_model(database: BodyDatabase, *, template: Template | None = None,
         Fraction of deformation-gradient variance to keep.
     max_components : int, optional
         Cap on the component count.
+    progress : None, True, callable or scapekit._progress.Progress, optional
+        Reports the five steps as they finish (a bar in a notebook or terminal).
     """
     template = template or load_template()
     rig = template.skeleton(skeleton)
@@ -60,10 +63,16 @@ def build_model(database: BodyDatabase, *, template: Template | None = None,
         raise BadInputError(f"explained must be in (0, 1], got {explained}")
     clock = {}
     V, F = template.vertices, template.faces
+    with steps(progress, total=5, desc="building the model", unit="step") as step:
+        return _build(database, template, rig, skeleton, explained, max_components, clock, step)
 
+
+def _build(database, template, rig, skeleton, explained, max_components, clock, step):
+    V, F = template.vertices, template.faces
     tic = time.perf_counter()
     features = shape_features(V, F, database.vertices)
     clock["gradients_s"] = time.perf_counter() - tic
+    step(f"deformation gradients of {database.n_bodies} bodies")
 
     tic = time.perf_counter()
     mean, components, variances = pca(features)
@@ -72,6 +81,7 @@ def build_model(database: BodyDatabase, *, template: Template | None = None,
     betas = ((features - mean.astype(np.float32)) @ components.T) / scales
     del features
     clock["pca_s"] = time.perf_counter() - tic
+    step(f"PCA: {n} components")
 
     tic = time.perf_counter()
     solver = PoissonReconstruction(V, F)
@@ -79,11 +89,13 @@ def build_model(database: BodyDatabase, *, template: Template | None = None,
     centroid = centroids.mean(axis=0)
     mean_vertices, basis = poisson_basis(V, F, mean, components, scales, centroid, solver)
     clock["poisson_s"] = time.perf_counter() - tic
+    step(f"Poisson basis (eq. 1), {n} solves")
 
     tic = time.perf_counter()
     heads, tails = rig.heads(template.points), rig.tails(template.points)
     coords = mean_value_coordinates(V, F, np.vstack([heads, tails]))
     clock["mvc_s"] = time.perf_counter() - tic
+    step("mean-value coordinates of the joints (eq. 4)")
 
     correction = offset = None
     if database.joints is not None:
@@ -98,6 +110,7 @@ def build_model(database: BodyDatabase, *, template: Template | None = None,
     else:
         offset = np.zeros((len(coords), 3))
         correction = np.zeros((n, len(coords), 3))
+    step("joint correction")
 
     info = {
         "n_bodies": database.n_bodies,
@@ -176,6 +189,7 @@ def load_or_build_model(n_bodies: int = 1000, seed: int = 0, *, skeleton: str = 
     """
     from importlib import resources
 
+    progress = as_progress(progress)
     data = resources.files("scapekit") / "data" / "mpfb2.npz"
     asset_id = hashlib.sha256(data.read_bytes()).hexdigest()[:16]
     key = {"n": n_bodies, "seed": seed, "skeleton": skeleton, "explained": explained,
@@ -185,11 +199,11 @@ def load_or_build_model(n_bodies: int = 1000, seed: int = 0, *, skeleton: str = 
         if progress:
             progress(f"synthesizing {n_bodies} bodies (seed {seed})")
         tic = time.perf_counter()
-        database = synthesize_bodies(n_bodies, seed, skeleton=skeleton)
+        database = synthesize_bodies(n_bodies, seed, skeleton=skeleton, progress=progress)
         synth = time.perf_counter() - tic
         if progress:
             progress("building the model (deformation gradients, PCA, Poisson basis, MVC joints)")
-        model = build_model(database, skeleton=skeleton, explained=explained)
+        model = build_model(database, skeleton=skeleton, explained=explained, progress=progress)
         model.info["timings"]["synthesize_s"] = synth
         return model
 

@@ -185,7 +185,9 @@ def load_or_build_regression(model, *, cache: bool = True, progress=None) -> Att
     """The regression over the database the model was built from, cached beside the model
     (:func:`scapekit._cache.load_or_build`: checked when opened, rebuilt when damaged)."""
     from .._cache import load_or_build
+    from .._progress import as_progress
 
+    progress = as_progress(progress)
     n, seed = int(model.info.get("n_bodies", 1000)), int(model.info.get("database_seed", 0) or 0)
     model_id = hashlib.sha256(np.ascontiguousarray(model.mean_vertices).tobytes()).hexdigest()
     key = {"n": n, "seed": seed, "model": model_id, "k": int(model.n_components), "schema": SCHEMA_VERSION}

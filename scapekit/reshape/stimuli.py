@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._progress import as_progress, steps
 from ..errors import BadInputError
 from .measure import ATTRIBUTES
 
@@ -337,6 +338,7 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
     """
     from .. import __version__
 
+    progress = as_progress(progress)
     rendering = (rendering or StimulusRendering()).checked()
     variants = grid_variants(grids)
     if len(variants) > MAX_VARIANTS and not allow_many:
@@ -383,21 +385,22 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
     def finish(i, files, result):
         rows[names[i]] = row_for(i, files, result)
         _write_manifest(manifest_path, [rows[n] for n in names if n in rows])
-        if progress:
-            written = [v for k, v in files.items() if f"{k}_sha256" in files]
-            progress(f"wrote {', '.join(written)} ({len(rows)}/{len(variants)})")
+        written = [v for k, v in files.items() if f"{k}_sha256" in files]
+        report(f"wrote {', '.join(written)} ({len(rows)}/{len(variants)})")
 
     def solved(i):
         result = reshaper.reshape(variants[i], correlated=correlated)
         return result, result.joints
-    if scheduler is not None:
-        _run_dask(scheduler, parts, todo, solved, names, out_dir, render, finish)
-    elif (workers if workers is not None else min(2, os.cpu_count() or 1)) <= 1:
-        for i in todo:
-            result, joints = solved(i)
-            finish(i, _export(parts, names[i], result.vertices, joints, out_dir, render), result)
-    else:
-        _run_local(workers or min(2, os.cpu_count() or 1), parts, todo, solved, names, out_dir, render, finish)
+    with steps(progress, total=len(todo), desc="stimuli", unit="variant") as report:
+        if scheduler is not None:
+            _run_dask(scheduler, parts, todo, solved, names, out_dir, render, finish)
+        elif (workers if workers is not None else min(2, os.cpu_count() or 1)) <= 1:
+            for i in todo:
+                result, joints = solved(i)
+                finish(i, _export(parts, names[i], result.vertices, joints, out_dir, render), result)
+        else:
+            _run_local(workers or min(2, os.cpu_count() or 1), parts, todo, solved, names, out_dir,
+                       render, finish)
     _write_manifest(manifest_path, [rows[n] for n in names if n in rows])
     for stale in out_dir.glob(".*.tmp"):          # left by a writer that died mid-file (redone since)
         stale.unlink(missing_ok=True)
