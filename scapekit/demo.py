@@ -54,8 +54,11 @@ def bundled_scan(path: Path, *, target_verts: int = 60_000) -> Path:
     return atomic_write_bytes(path, mesh.export(file_type="ply"))
 
 
-def run_demo(out: Path, *, n_bodies: int = 1000, progress=print) -> list[Path]:
+def run_demo(out: Path, *, n_bodies: int = 1000, skeleton: str = "game_engine",
+             progress=print) -> list[Path]:
     """Run the pipeline into ``out`` (which must exist); returns the files written.
+
+    ``skeleton`` (``"game_engine"`` or ``"mixamo"``) is the model's, so every avatar's.
 
     The stages are :class:`scapekit.pipeline.Pipeline`'s, with its default failure policy: a
     fit that fails its quality check stops the demo at the rig, after ``fit.npz`` and ``fit.glb``.
@@ -70,7 +73,7 @@ def run_demo(out: Path, *, n_bodies: int = 1000, progress=print) -> list[Path]:
         progress(f"[{time.perf_counter() - start:5.1f} s] {message}")
 
     written = []
-    pipeline = Pipeline(out / "scan.ply", n_bodies=n_bodies, progress=step)
+    pipeline = Pipeline(out / "scan.ply", n_bodies=n_bodies, skeleton=skeleton, progress=step)
     model = pipeline.model
     step(f"model: {model.n_components} shape components, {model.n_joints} bones")
     written.append(bundled_scan(out / "scan.ply"))

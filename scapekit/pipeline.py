@@ -31,10 +31,13 @@ import time
 from functools import cached_property
 from pathlib import Path
 
-__all__ = ["Pipeline", "WEIGHT_METHODS"]
+__all__ = ["Pipeline", "SKELETONS", "WEIGHT_METHODS"]
 
 #: The skin-weight methods of the rig stage: eq. 7 (harmonic) and the two baselines.
 WEIGHT_METHODS = ("harmonic", "barycentric", "boneheat")
+#: The skeletons a model (and so a rig) can be built with: Unreal-style names, or Mixamo's
+#: exactly as Mixamo writes them (``mixamorig:Hips`` ...).
+SKELETONS = ("game_engine", "mixamo")
 
 _STAGES = ("scan", "model", "fit", "rig", "parts", "regression", "reshaper")
 
@@ -57,6 +60,14 @@ class Pipeline:
         Database size of the default model.
     units, up : str, optional
         Override the loader's unit and up-axis detection (see :func:`scapekit.scan.load_scan`).
+    height_cm : float, optional
+        The person's known height: sets the scan's scale (instead of ``units``).
+    skeleton : {"game_engine", "mixamo"}
+        The skeleton of the default model, so of the fit, the rig and every avatar written.
+        Ignored when ``model`` is given (its skeleton is used).
+    keep_support : bool
+        Keep what the scan stood on (a floor or plinth the loader removed: ``scan.support``)
+        in the avatars, as an unskinned part.
     max_faces : int
         Refuse scans with more triangles than this.
     fit_options : scapekit.fit.FitOptions, optional
@@ -92,11 +103,13 @@ class Pipeline:
 
     def __init__(self, scan, *, model=None, regression=None, fit=None, n_bodies: int = 1000,
                  units: str | None = None, up: str | None = None, max_faces: int = 3_000_000,
+                 height_cm: float | None = None, skeleton: str = "game_engine", keep_support: bool = False,
                  fit_options=None, weights: str = "harmonic", throw: bool = True, verbose: bool = False,
                  progress=None):
         from ._checks import as_choice
 
         as_choice(weights, WEIGHT_METHODS, "weights")
+        as_choice(skeleton, SKELETONS, "skeleton")
         given = {"model": model, "regression": regression, "fit": fit}
         if not isinstance(scan, (str, os.PathLike)):
             given["scan"] = scan
@@ -104,7 +117,8 @@ class Pipeline:
         # already "computed" (cached_property reads the instance dict first).
         self.__dict__.update({k: v for k, v in given.items() if v is not None})
         self.__dict__.update(source=scan if "scan" in given else Path(scan), n_bodies=n_bodies,
-                             units=units, up=up, max_faces=max_faces, fit_options=fit_options,
+                             units=units, up=up, max_faces=max_faces, height_cm=height_cm,
+                             skeleton=skeleton, keep_support=bool(keep_support), fit_options=fit_options,
                              weights=weights, throw=bool(throw), verbose=bool(verbose), progress=progress)
 
     def __setattr__(self, name, value):
@@ -133,7 +147,8 @@ class Pipeline:
     def scan(self):
         from .scan import load_scan
 
-        scan = load_scan(self.source, units=self.units, up=self.up, max_faces=self.max_faces)
+        scan = load_scan(self.source, units=self.units, up=self.up, height_cm=self.height_cm,
+                         max_faces=self.max_faces)
         self._say(f"loaded {self.source}: {scan.n_scan_verts} vertices, {scan.n_scan_faces} faces, units "
                   f"{scan.units} ({scan.detected['units']}), up {scan.up} ({scan.detected['up']}), "
                   f"height {scan.height:.3f} m")
@@ -143,7 +158,7 @@ class Pipeline:
     def model(self):
         from .model import load_or_build_model
 
-        return load_or_build_model(self.n_bodies, progress=self.progress)
+        return load_or_build_model(self.n_bodies, skeleton=self.skeleton, progress=self.progress)
 
     @cached_property
     def fit(self):
@@ -186,7 +201,7 @@ class Pipeline:
     def parts(self):
         from .export import AvatarParts
 
-        return AvatarParts.from_rig(self.scan, self.rig)
+        return AvatarParts.from_rig(self.scan, self.rig, keep_support=self.keep_support)
 
     @cached_property
     def regression(self):

@@ -9,8 +9,9 @@ import tempfile
 from pathlib import Path
 
 from ..errors import ScapekitError
+from ..pipeline import SKELETONS
 
-SCAN_FORMATS = "scan file (.obj .ply .stl .off .glb .gltf)"
+SCAN_FORMATS = "scan file (.obj .ply .stl .off .glb .gltf .dae)"
 
 
 def progress(message: str) -> None:
@@ -74,13 +75,23 @@ def write_outputs(*writes) -> int:
     return 0
 
 
-def add_scan_command(sub, func, *, output_help: str, force_help: str):
-    """The parser of a command that reads a scan: the scan, ``-o``, and the scan options."""
+def add_scan_command(sub, func, *, output_help: str, force_help: str, avatar: bool = True):
+    """The parser of a command that reads a scan: the scan, ``-o``, and the scan options
+    (``avatar``: the command writes the scan itself, so ``--keep-support`` applies)."""
     p = sub.add_parser(func.__name__.removeprefix("cmd_"), help=func.__doc__.splitlines()[0])
     p.add_argument("scan", help=SCAN_FORMATS)
     p.add_argument("-o", "--output", required=True, help=output_help)
     p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in", "km"], help="override unit detection")
     p.add_argument("--up", choices=["y", "-y", "z", "-z", "x", "-x"], help="override up-axis detection")
+    p.add_argument("--height", type=float, metavar="CM", dest="height_cm",
+                   help="the person's known height in cm: sets the scale (instead of --units)")
+    p.add_argument("--skeleton", choices=SKELETONS, default="game_engine",
+                   help="skeleton of the model and the avatar: game_engine (default) or mixamo "
+                        "(mixamorig:Hips ... as Mixamo names them)")
+    if avatar:
+        p.add_argument("--keep-support", action="store_true",
+                       help="keep the floor or plinth the scan stood on in the avatar, unskinned "
+                            "(it is removed by default)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random pair sampling")
     p.add_argument("--force", action="store_true", help=force_help)
     p.add_argument("--max-faces", type=int, default=3_000_000, metavar="N",
@@ -96,6 +107,8 @@ def scan_pipeline(args, **settings):
     from ..pipeline import Pipeline
 
     pipeline = Pipeline(args.scan, units=args.units, up=args.up, max_faces=args.max_faces,
+                        height_cm=args.height_cm, skeleton=args.skeleton,
+                        keep_support=getattr(args, "keep_support", False),
                         fit_options=FitOptions(seed=args.seed), throw=not args.force, progress=progress,
                         **settings)
     for line in pipeline.scan.warnings:

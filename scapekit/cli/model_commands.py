@@ -43,7 +43,7 @@ def cmd_demo(args) -> int:
 
     _check_bodies(args.bodies)
     out = output_folder(Path(args.output))
-    files = run_demo(out, n_bodies=args.bodies, progress=progress)
+    files = run_demo(out, n_bodies=args.bodies, skeleton=args.skeleton, progress=progress)
     progress(f"wrote {len(files)} files into {out}/:")
     for f in files:
         print(f"  {f}", flush=True)
@@ -66,7 +66,7 @@ def cmd_figures(args) -> int:
     return 0
 
 
-def _add_model_command(sub, func, default_out: str) -> None:
+def _add_model_command(sub, func, default_out: str):
     p = sub.add_parser(func.__name__.removeprefix("cmd_"), help=func.__doc__.splitlines()[0])
     p.add_argument("-o", "--output", default=default_out, help="output folder")
     p.add_argument("--bodies", type=int, default=1000, help="database size (default 1000)")
@@ -75,6 +75,7 @@ def _add_model_command(sub, func, default_out: str) -> None:
                    help="fraction of variance the PCA keeps (default 0.998)")
     p.add_argument("--no-cache", action="store_true", help="rebuild even if cached")
     p.set_defaults(func=func)
+    return p
 
 
 def add_model(sub) -> None:
@@ -82,7 +83,11 @@ def add_model(sub) -> None:
 
 
 def add_demo(sub) -> None:
-    _add_model_command(sub, cmd_demo, "demo-output")
+    from ..pipeline import SKELETONS
+
+    p = _add_model_command(sub, cmd_demo, "demo-output")
+    p.add_argument("--skeleton", choices=SKELETONS, default="game_engine",
+                   help="skeleton of the model and the avatars: game_engine (default) or mixamo")
 
 
 def add_figures(sub) -> None:

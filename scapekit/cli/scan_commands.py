@@ -100,7 +100,7 @@ def cmd_stimuli(args) -> int:
 
 def add_fit(sub) -> None:
     p = add_scan_command(sub, cmd_fit, output_help="fitted model, .glb",
-                         force_help="write the result even if the fit fails its check")
+                         force_help="write the result even if the fit fails its check", avatar=False)
     p.add_argument("--save-fit", help="also save the fit stage (.npz) for later stages")
     p.add_argument("-v", "--verbose", action="store_true", help="print every ICP round")
 
