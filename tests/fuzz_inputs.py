@@ -4,7 +4,8 @@ Every case starts from a small valid body file (the template clustered on a 5 cm
 vertices, 1,583 triangles, 1.67 m tall, Y up) in one of the formats :func:`scapekit.scan.load_scan`
 reads — PLY binary and ASCII (with vertex colours), OBJ (with UVs, a material and a texture),
 STL binary and ASCII, OFF, GLB (textured) and glTF with its ``.bin`` buffers — or one of the
-stage files (fit, rig, reshape, regression, model; see :data:`STAGES`), and damages it by one
+stage files (fit, rig, reshape, regression, model; see :data:`STAGES`) or the cache entries of
+the regression and the model (the file and its record, :data:`CACHED`), and damages it by one
 seeded mutation: bit flips, a truncation, a splice of bytes from elsewhere, a zeroed run, a
 header edit (a declared count, a property type, a JSON accessor field, a face index, a
 coordinate) or a duplicated chunk. :func:`run_case` loads the result and sorts the outcome:
@@ -12,7 +13,10 @@ coordinate) or a duplicated chunk. :func:`run_case` loads the result and sorts t
 * ``"loaded"`` — it loads, and what loaded is sane: finite vertices and normals, faces
   inside the vertex list, and the first step of fitting (the scan-frame cues: shoulder line,
   facing, arm span, surface centre, the k-d tree) runs on it without an exception; a loaded
-  stage's arrays are finite where they are real numbers;
+  stage's arrays are finite where they are real numbers; a damaged cache entry is rebuilt
+  (the cache's open check hashes all of a regression entry: it must come back intact) or,
+  where the damage is past what the open checks see (a flip inside the model's memory-mapped
+  arrays), loaded;
 * ``"refused"`` — a :class:`~scapekit.errors.ScapekitError` whose message is one line, names
   the file and says what to do;
 * ``"other"`` — anything else: an exception of another type, a refusal that breaks the
@@ -29,6 +33,7 @@ import json
 import re
 import struct
 import traceback
+import warnings
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -39,6 +44,10 @@ import numpy as np
 FORMATS = ("ply-binary", "ply-ascii", "obj", "stl-binary", "stl-ascii", "off", "glb", "gltf")
 #: stage files, each saved by the stage's own ``save`` and read back by its public ``load``.
 STAGES = ("fit", "rig", "reshape", "regression", "model")
+#: cache entries (the file and its record), opened by :func:`scapekit._cache.load_or_build`: a
+#: damaged one must be rebuilt (or, where the damage is past what the open checks, loaded).
+CACHED = ("cached-regression", "cached-model")
+_CACHE_KEY = {"fuzz": 1}
 MUTATIONS = ("flip", "truncate", "splice", "zero", "header", "duplicate")
 SUFFIX = {"ply-binary": ".ply", "ply-ascii": ".ply", "obj": ".obj", "stl-binary": ".stl",
           "stl-ascii": ".stl", "off": ".off", "glb": ".glb", "gltf": ".gltf"}
@@ -153,14 +162,64 @@ class Originals:
 
         out = {}
         with tempfile.TemporaryDirectory() as folder:
-            for kind, value in _stage_values(self.body, self._model).items():
+            for kind, value in self.values.items():
                 path = Path(folder) / f"{kind}.npz"
                 value.save(path)
                 out[kind] = {path.name: path.read_bytes()}
         return out
 
+    @cached_property
+    def values(self) -> dict:
+        """The stage values the stage files and cache entries hold."""
+        return _stage_values(self.body, self._model)
+
+    @cached_property
+    def _cached(self) -> dict[str, dict[str, bytes]]:
+        import tempfile
+
+        from scapekit._cache import write_entry
+
+        out = {}
+        with tempfile.TemporaryDirectory() as folder:
+            for kind in CACHED:
+                stage = kind.removeprefix("cached-")
+                path = Path(folder) / f"{stage}-0123456789abcdef.npz"
+                write_entry(path, self.values[stage].to_bytes(), kind=stage, key=_CACHE_KEY)
+                out[kind] = {path.name: path.read_bytes(), f"{path.name}.json": Path(f"{path}.json").read_bytes()}
+        return out
+
     def files(self, kind: str) -> dict[str, bytes]:
+        if kind in CACHED:
+            return self._cached[kind]
         return self._stages[kind] if kind in STAGES else self._files[kind]
+
+    def loaders(self) -> dict:
+        """``{kind: load(path)}`` for every stage and cache kind."""
+        loaders = stage_loaders()
+        for kind in CACHED:
+            loaders[kind] = self._cache_loader(kind)
+        return loaders
+
+    def _cache_loader(self, kind):
+        from scapekit._cache import load_or_build
+        from scapekit._stage import stage_classes
+
+        stage = kind.removeprefix("cached-")
+        original = self.values[stage]
+        cls = type(original)
+
+        def load(path):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the one-line CacheWarning of a rebuild
+                value = load_or_build(stage, _CACHE_KEY, lambda: original, load=cls.load, dump=cls.to_bytes,
+                                      path=path)
+            if stage == "regression" and not _same_arrays(value, original):
+                # a regression entry is small enough that the open check hashes all of it
+                raise AssertionError("the cache gave back a damaged regression without rebuilding it")
+            return value
+
+        assert stage_classes()[stage] is cls
+        return load
 
 
 def _stage_values(body, model=None):
@@ -192,6 +251,13 @@ def _stage_values(body, model=None):
     reshape = Reshape(vertices=v + 0.01, joints=np.asarray(rig.joints), betas=rng.standard_normal(k),
                       before=attrs, requested=attrs, achieved=attrs, report={})
     return {"fit": fit, "rig": rig, "reshape": reshape, "regression": build_regression(model), "model": model}
+
+
+def _same_arrays(a, b) -> bool:
+    import dataclasses
+
+    return all(np.array_equal(getattr(a, f.name), getattr(b, f.name), equal_nan=True)
+               for f in dataclasses.fields(a) if isinstance(getattr(b, f.name), np.ndarray))
 
 
 def stage_loaders():
@@ -281,7 +347,9 @@ def _header_edit(data: bytes, name: str, kind: str, rng) -> bytes:
         else:
             b[:80] = b"solid body".ljust(80, b" ")    # a binary STL whose header says ASCII
         return bytes(b)
-    if kind in STAGES:
+    if kind in STAGES or kind in CACHED:
+        if name.endswith(".json"):
+            return _byte_edit(data, "flip", rng)
         return _npz_edit(data, rng)
     return _line_edit(data, kind, rng)
 
@@ -476,6 +544,8 @@ def write(folder: Path, files: dict[str, bytes]) -> Path:
 def run_case(case: Case, folder: Path, originals: Originals, loaders=None) -> Outcome:
     """Write ``case``'s files into ``folder``, load the main one, and sort the outcome."""
     path = write(folder, mutate(originals.files(case.kind), case))
+    if loaders is None and case.kind in CACHED:
+        loaders = originals.loaders()
     return check_load(case, path, loaders)
 
 
@@ -484,7 +554,7 @@ def check_load(case: Case, path: Path, loaders=None) -> Outcome:
     from scapekit.errors import ScapekitError
 
     try:
-        if case.kind in STAGES:
+        if case.kind in STAGES or case.kind in CACHED:
             value = (loaders or stage_loaders())[case.kind](path)
             problem = _insane_stage(value)
         else:

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 import fuzz_inputs as fz
 
 PER_FORMAT = 36   # 8 formats x 36 = 288 seeded scan cases
-PER_STAGE = 24    # 5 stages x 24 = 120 seeded stage cases
+PER_STAGE = 24    # 24 for each stage file and cache entry, 6 (one per mutation) for the model's
 HYPOTHESIS = settings(max_examples=25, derandomize=True, deadline=None, database=None,
                       suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
@@ -33,9 +33,12 @@ def originals():
 
 
 @pytest.fixture(scope="module")
-def stage_originals(model):
-    """The stage files, saved from values made with the test model."""
-    return fz.Originals(model)
+def stage_originals(database, template):
+    """The stage files and cache entries, saved from values made with a model of the test
+    database that keeps few components (a small file: each model case writes and reads one)."""
+    from scapekit.model import build_model
+
+    return fz.Originals(build_model(database, template=template, explained=0.8))
 
 
 @pytest.fixture
@@ -51,9 +54,10 @@ def _report(outcomes):
 
 def test_the_originals_load_cleanly(originals, stage_originals, tmp_path):
     """Every undamaged file loads: the mutations start from valid files of each kind."""
-    for kind in fz.FORMATS + fz.STAGES:
-        path = fz.write(tmp_path / kind, (stage_originals if kind in fz.STAGES else originals).files(kind))
-        outcome = fz.check_load(fz.Case(kind, "none", 0), path)
+    for kind in fz.FORMATS + fz.STAGES + fz.CACHED:
+        source = originals if kind in fz.FORMATS else stage_originals
+        path = fz.write(tmp_path / kind, source.files(kind))
+        outcome = fz.check_load(fz.Case(kind, "none", 0), path, stage_originals.loaders())
         assert outcome.kind == "loaded", (kind, outcome.detail)
 
 
@@ -67,10 +71,20 @@ def test_mutated_scans_load_or_are_refused(kind, originals, tmp_path, quiet):
 
 @pytest.mark.parametrize("kind", fz.STAGES)
 def test_mutated_stage_files_load_or_are_refused(kind, stage_originals, tmp_path, quiet):
-    count = PER_STAGE // 3 if kind == "model" else PER_STAGE  # the model file is ~60 MB: fewer
+    count = len(fz.MUTATIONS) if kind == "model" else PER_STAGE  # the model file is ~30 MB: one each
     outcomes = [fz.run_case(case, tmp_path, stage_originals) for case in fz.cases(count, (kind,), seed=1)]
     assert not _report(outcomes), _report(outcomes)
     assert "refused" in {o.kind for o in outcomes}
+
+
+@pytest.mark.parametrize("kind", fz.CACHED)
+def test_damaged_cache_entries_are_rebuilt(kind, stage_originals, tmp_path, quiet):
+    """A damaged cached model or regression (the file or its record): the next load succeeds."""
+    count = len(fz.MUTATIONS) if kind == "cached-model" else PER_STAGE
+    loaders = stage_originals.loaders()
+    outcomes = [fz.run_case(case, tmp_path, stage_originals, loaders) for case in fz.cases(count, (kind,), seed=1)]
+    assert not _report(outcomes), _report(outcomes)
+    assert {o.kind for o in outcomes} == {"loaded"}
 
 
 def test_refusals_reach_the_user_as_one_line_and_exit_2(originals, tmp_path, monkeypatch, quiet):
