@@ -113,10 +113,14 @@ def exact_coverage(V, size):
     return inside.reshape(size, n, size, n).mean(axis=(1, 3))
 
 
-def measure(img, V):
-    grey = img[..., :3].astype(float).mean(axis=2)
+def measure(img, V, linear_light=False):
+    """Edge metrics of the tilted square; coverage read in the space the renderer blends in
+    (linear light for scapekit, stored sRGB values for the others)."""
+    grey = img[..., :3].astype(float).mean(axis=2) / 255.0
+    if linear_light:
+        grey = np.where(grey <= 0.04045, grey / 12.92, ((grey + 0.055) / 1.055) ** 2.4)
     inner = grey[EDGE_SIZE // 2, EDGE_SIZE // 2]
-    cov = np.clip((255.0 - grey) / (255.0 - inner), 0, 1)
+    cov = np.clip((1.0 - grey) / (1.0 - inner), 0, 1)
     ref = exact_coverage(V, EDGE_SIZE)
     band = (ref > 0.02) & (ref < 0.98)
     # left edge of the square, rows in its middle third: sub-pixel edge position per row
@@ -358,7 +362,8 @@ def one(name, size):
     """Measure one candidate in this process; print one JSON line."""
     draw = drawer(name)
     Vq, Fq, Cq = quad()
-    out = {"candidate": name, **measure(np.ascontiguousarray(draw(Vq, Fq, Cq, EDGE_SIZE))[..., :3], Vq)}
+    out = {"candidate": name, **measure(np.ascontiguousarray(draw(Vq, Fq, Cq, EDGE_SIZE))[..., :3], Vq,
+                                        linear_light=name == "scapekit")}
     V, F, C = load()
     t = time.perf_counter()
     draw(V, F, C, size)

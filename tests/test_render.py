@@ -35,9 +35,10 @@ def _edge_rms(samples, angle=7.0):
     """RMS (px) of the rendered left edge's position per row minus the true one."""
     V, F = _square(angle)
     camera = _camera()
-    img = Renderer(F, look="neutral", samples=samples, n_verts=4).image(V, camera).astype(float).mean(axis=2)
+    img = Renderer(F, look="neutral", samples=samples, n_verts=4).image(V, camera).astype(float).mean(axis=2) / 255
+    img = np.where(img <= 0.04045, img / 12.92, ((img + 0.055) / 1.055) ** 2.4)   # blended in linear light
     inner = img[SIZE // 2, SIZE // 2]
-    coverage = np.clip((255 - img) / (255 - inner), 0, 1)
+    coverage = np.clip((1 - img) / (1 - inner), 0, 1)
     xy, _ = camera.project(V)
     a, b = xy[0], xy[3]                       # the left edge runs from corner 0 to corner 3
     rows = np.arange(SIZE // 3, 2 * SIZE // 3)
@@ -49,7 +50,7 @@ def _edge_rms(samples, angle=7.0):
 
 def test_a_tilted_edge_is_antialiased():
     rms, bias = _edge_rms(samples=3)
-    assert rms < 0.10 and bias < 0.1, (rms, bias)      # stair-steps are ~0.29 px RMS
+    assert rms < 0.08 and bias < 0.05, (rms, bias)     # stair-steps are ~0.29 px RMS
     jagged, _ = _edge_rms(samples=1)
     assert jagged > 0.2, jagged                           # the check sees them when they are there
 

@@ -22,29 +22,41 @@ What a render is
 
 The renderer, and why this one
 ------------------------------
-Measured on the project's machine (2 cores, no GPU, no display; a 100K-vertex, 200K-triangle
-scan, front view, 1024², CPU seconds per frame; other jobs were running, so wall times were
-~3-5× these), ``python bench/bench_stimuli.py --compare``:
+Measured on the project's machine (2 cores, no GPU, no display; other jobs kept the load at
+13-15, so wall times were 3-5× the CPU times) by ``python bench/compare_renderers.py``: a
+100K-vertex, 200K-triangle scan, front view, 1024², smooth shading, vertex colours; CPU seconds
+per frame (the least of 3 in each of two processes; the OpenGL contexts and uploads kept
+between frames, as a turntable keeps them); the position error of a 7° tilted edge (RMS px;
+0.29 px is no anti-aliasing); byte-identical frames in a process and across two processes;
+installed size of the Python packages each needs:
 
-=========================  ==============  ============  =============  =========================
-candidate                  installs        s / frame     edge RMS (px)  deterministic
-=========================  ==============  ============  =============  =========================
-this (Numba, SSAA 3×3)     PyPI: 208 MB    0.44          0.064          yes (2 runs, 2 processes)
-moderngl, EGL llvmpipe,    PyPI 2 MB +     0.66          0.076          yes
-MSAA 4                     system Mesa
-pyrender (PyOpenGL), EGL   PyPI 37 MB +    1.27          —              —
+=========================  ================  ============  =============  =============
+candidate                  installs          CPU s/frame   edge RMS (px)  deterministic
+=========================  ================  ============  =============  =============
+this (Numba, SSAA 3×3)     PyPI, 186 MB      0.28-0.34     0.064          yes
+moderngl, EGL, MSAA 4      PyPI 1 MB +       0.50          0.076          yes
                            system Mesa
-VTK 9.7 wheel (EGL         PyPI 566 MB +   1.86          —              —
-fallback), MSAA 4          system Mesa
-NumPy rasteriser, SSAA 3   nothing         6.2           0.064          yes
-=========================  ==============  ============  =============  =========================
+pyrender (PyOpenGL), EGL   PyPI 21 MB +      1.05          0.076          yes
+                           system Mesa
+VTK 9.7 wheel, MSAA 4      PyPI 562 MB +     1.55          0.076          yes
+                           system Mesa
+NumPy rasteriser, SSAA 3   nothing           5.90          0.064          yes
+=========================  ================  ============  =============  =============
 
-Every OpenGL path needs Mesa's libEGL (or libOSMesa) and llvmpipe from the system — none is on
-PyPI — and was slower on these cores than the compiled rasteriser; VTK's wheel does render
-without X (it falls back to EGL) but is the largest and slowest. The NumPy rasteriser gives
-the same pictures byte for byte but is 14× slower. So the kernel is plain Python compiled by
-Numba (``_raster.py``): one thread, no fast-math, the same bytes every run, cached compiled
-code after the first use (``NUMBA_CACHE_DIR`` moves the cache).
+Every OpenGL path renders through Mesa's llvmpipe and needs libEGL (or libOSMesa) from the
+system — not on PyPI; this machine's image happens to have ``libegl-mesa0`` and
+``libgl1-mesa-dri``; a bare one needs ``apt-get install libegl1 libegl-mesa0
+libgl1-mesa-dri`` — and all were slower on these cores than the compiled rasteriser. VTK's
+wheel does render without X (it falls back to EGL) but is the largest and slowest; pyrender
+pins PyOpenGL 3.1.0. The NumPy rasteriser gives the same pictures as this one (same
+algorithm) but is 18× slower, too slow for clips. So the kernel (``_raster.py``) is Python
+compiled by Numba: one thread, no fast-math, the same bytes every run and in every process;
+compiled code is cached after the first use (``NUMBA_CACHE_DIR`` moves the cache). A
+stimulus batch runs one frame per worker process, so the two cores render two variants at
+once.
+
+Clips default to 512² frames at 2 × 2 supersampling (about a quarter of a 1024² still's cost),
+24 fps.
 """
 
 from __future__ import annotations
@@ -85,8 +97,8 @@ class Renderer:
     faces : (n_faces, 3) int array
     look : {"scan", "neutral"}
     uvs : (n_verts, 2) float array, optional
-        Texture coordinates (glTF convention: v = 0 at the image's bottom... as the scan
-        loader gives them), with ``texture`` (PIL image or (h, w, 3) uint8 array).
+        Texture coordinates as the scan loader gives them (v = 0 at the image's bottom row,
+        wrapped), with ``texture`` (PIL image or (h, w, 3) uint8 array, sRGB).
     vertex_colors : (n_verts, 3 or 4) uint8 array, optional
     background : str or (3,) ints
         See :data:`BACKGROUNDS`.
