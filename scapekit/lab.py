@@ -177,13 +177,23 @@ def lab_extension_installed() -> bool:
 
 
 def start_lab(folder: str | os.PathLike, lab_args: list[str] | tuple[str, ...] = ()) -> int:
-    """Run JupyterLab (this environment's) in ``folder`` until it exits; its exit code."""
+    """Run JupyterLab (this environment's) in ``folder``.
+
+    On POSIX this process *becomes* JupyterLab (``os.execv``), so Ctrl-C and a kill reach
+    the server itself and nothing is left running; elsewhere JupyterLab runs as a child and
+    its exit code is returned.
+    """
     import importlib.util
 
     if importlib.util.find_spec("jupyterlab") is None:
         raise BadInputError("JupyterLab is not installed; pip install 'scapekit[notebooks]'")
-    cmd = [sys.executable, "-m", "jupyterlab", f"--ServerApp.root_dir={Path(folder).resolve()}",
-           *lab_args]
+    folder = Path(folder).resolve()
+    cmd = [sys.executable, "-m", "jupyterlab", f"--ServerApp.root_dir={folder}", *lab_args]
+    if os.name == "posix":
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os.chdir(folder)
+        os.execv(sys.executable, cmd)
     proc = subprocess.Popen(cmd, cwd=folder)
     while True:
         try:

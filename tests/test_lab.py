@@ -191,3 +191,13 @@ def test_build_backend_puts_the_data_files_into_an_editable_wheel(tmp_path):
             assert rows[name] == [f"sha256={digest}", str(len(data))]
         assert z.read("__editable__.scapekit-0.1.0.pth") == b"import finder\n"
     assert build_backend.add_data_files(wheel, ROOT) == []
+
+
+def test_scapekit_lab_command_copies_without_starting(tmp_path, capsys):
+    from scapekit.cli import main
+
+    assert main(["lab", str(tmp_path / "mine"), "--no-start", "--solutions"]) == 0
+    out = capsys.readouterr().out
+    assert out.count(": copied") == 12 and "[scapekit]" in out
+    assert main(["lab", str(tmp_path / "afile" / "x"), "--no-start"]) == 2  # a bad folder: one line
+    assert "does not exist" in capsys.readouterr().err
