@@ -1,7 +1,9 @@
 """The ``scapekit`` command line.
 
 Exit codes: 0 success, 2 bad input (one line saying what is wrong and what to do), 1 an
-internal failure. ``--debug`` (before or after the command) shows the traceback of either.
+internal failure (one line: what failed, the scapekit version, the command, and the file in
+the temporary folder its traceback was written to, to attach to a report). ``--debug``
+(before or after the command) prints the traceback of either.
 Defects in a scan that are worked around are printed as ``scapekit: warning: ...`` lines on
 stderr; no output file is left behind by a command that fails.
 """
@@ -9,6 +11,7 @@ stderr; no output file is left behind by a command that fails.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import traceback
@@ -50,7 +53,8 @@ def main(argv=None) -> int:
         if not args.debug:
             warnings.showwarning = _one_line_warning
         try:
-            return args.func(args)
+            with _nothing_left_on_failure(args):
+                return args.func(args)
         except ScapekitError as exc:
             if args.debug:
                 traceback.print_exc()
@@ -68,9 +72,70 @@ def main(argv=None) -> int:
         except Exception as exc:  # an internal failure, not the user's
             if args.debug:
                 traceback.print_exc()
-            print(f"scapekit: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
-                  "(rerun with --debug for the traceback)", file=sys.stderr)
+            print(_internal_error_line(exc, args.command, argv), file=sys.stderr)
             return 1
+
+
+#: Commands that write several files into their ``-o`` folder. ``stimuli`` is not one: a batch
+#: that stops keeps its complete variants (listed in its manifest) and resumes.
+_FOLDER_COMMANDS = {"model", "demo", "figures"}
+
+
+@contextlib.contextmanager
+def _nothing_left_on_failure(args):
+    """A folder command that fails (or is interrupted) removes what it added to its ``-o``
+    folder, and the folder if it made it; what was there before is left as it was. (The
+    file commands' ``write_outputs`` does the same for their files.)"""
+    import shutil
+    from pathlib import Path
+
+    folder = Path(args.output) if args.command in _FOLDER_COMMANDS else None
+    existed = folder is not None and folder.is_dir()
+    before = set(folder.iterdir()) if existed else set()
+    try:
+        yield
+    except BaseException:
+        if folder is not None and folder.is_dir():
+            for path in set(folder.iterdir()) - before:
+                if path.is_dir() and not path.is_symlink():
+                    shutil.rmtree(path, ignore_errors=True)
+                else:
+                    path.unlink(missing_ok=True)
+            if not existed and not any(folder.iterdir()):
+                folder.rmdir()
+        raise
+
+
+def _internal_error_line(exc: BaseException, command: str, argv) -> str:
+    """The one line an internal failure prints: what failed, the scapekit version, the command,
+    and the file its traceback was written to (a report to attach), or else how to see it."""
+    from .. import __version__
+
+    what = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:300]
+    report = _write_report(exc, sys.argv[1:] if argv is None else list(argv), __version__)
+    where = (f"the traceback is in {report}; please report it with that file" if report
+             else "rerun with --debug for the traceback and please report it")
+    return f"scapekit: internal error: {what} (scapekit {__version__}, command '{command}'); {where}"
+
+
+def _write_report(exc: BaseException, argv, version: str):
+    """Write the traceback, the command line and the versions to a new file in the temporary
+    folder (nothing of the user's is touched); its path, or None when it cannot be written."""
+    import platform
+    import shlex
+    import tempfile
+    import time
+    from pathlib import Path
+
+    try:
+        fd, name = tempfile.mkstemp(prefix=f"scapekit-error-{time.strftime('%Y%m%d-%H%M%S')}-", suffix=".txt")
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(f"scapekit {version} internal error\ncommand: scapekit {shlex.join(map(str, argv))}\n"
+                         f"python {platform.python_version()} on {platform.platform()}\n\n")
+            handle.write("".join(traceback.format_exception(exc)))
+    except OSError:
+        return None
+    return Path(name)
 
 
 #: Commands that run in this one process and have written and closed every output when
