@@ -183,7 +183,7 @@ def _renderer(parts, spec, *, clip=False, warn=True):
             _RENDERERS.clear()
         renderer = Renderer(parts.faces, look=spec.look, uvs=parts.uvs, texture=parts.texture,
                             vertex_colors=parts.vertex_colors, background=background, samples=key[2],
-                            n_verts=len(parts.weights), warn=warn)
+                            n_verts=parts.weights.shape[0], warn=warn)
         cached = _RENDERERS[key] = (parts, renderer)
     return cached[1]
 

@@ -181,7 +181,10 @@ def sheet(images, *, gap=16, background="white") -> np.ndarray:
     h = images[0].shape[0]
     c = max(i.shape[2] for i in images)
     rgb = parse_background(background)
-    fill = np.array((0, 0, 0, 0) if rgb is None or c == 4 and rgb is None else (*rgb, 255)[:c], np.uint8)
+    if rgb is None:                               # transparent gaps, or white between RGB images
+        fill = np.array((0, 0, 0, 0) if c == 4 else (255, 255, 255), np.uint8)
+    else:
+        fill = np.array((*rgb, 255)[:c], np.uint8)
     out = []
     for k, im in enumerate(images):
         if im.shape[0] != h:
