@@ -16,8 +16,8 @@ scapekit's synthetic scans:
   the armature's centimetre frame (a bind-shape transform inside the inverse bind matrices),
   and the file's node pose not its bind pose (arms lowered 35°): what a viewer draws is the
   skinned, posed body.
-- ``makehuman.dae`` — COLLADA as MakeHuman writes it: decimetres declared
-  (``<unit meter="0.1">``), Z up, one textured mesh.
+- ``makehuman.dae`` (+ ``makehuman.png``) — COLLADA as MakeHuman writes it: decimetres
+  declared (``<unit meter="0.1">``), Z up, one mesh textured by an image beside it.
 - ``floor.ply``, ``turntable.ply``, ``plinth.ply`` — a synthetic scan (30K vertices, 1 mm
   noise, vertex colours) standing on a floor grid (2 x 2 m), a turntable disc (r 0.45 m, 3 cm)
   and a box plinth (0.6 x 0.25 x 0.6 m), the support a separate grey part; and
@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -202,6 +203,17 @@ def write_collada(path, body):
     text = trimesh.exchange.dae.export_collada(mesh).decode("utf-8")
     text = text.replace("<up_axis>Y_UP</up_axis>",
                         '<unit meter="0.1" name="decimeter"/>\n    <up_axis>Z_UP</up_axis>')
+    # trimesh writes no texture into COLLADA: the image beside the file, the effect sampling it
+    image = Path(path).with_suffix(".png")
+    Image.fromarray(_texture()).save(image)
+    text = text.replace("</asset>", f'</asset>\n  <library_images><image id="skin"><init_from>'
+                                    f'{image.name}</init_from></image></library_images>', 1)
+    text = text.replace("<profile_COMMON>", '<profile_COMMON><newparam sid="skin-surface"><surface '
+                        'type="2D"><init_from>skin</init_from></surface></newparam><newparam '
+                        'sid="skin-sampler"><sampler2D><source>skin-surface</source></sampler2D>'
+                        '</newparam>', 1)
+    text = re.sub(r"<diffuse>\s*<color>[^<]*</color>\s*</diffuse>",
+                  '<diffuse><texture texture="skin-sampler" texcoord="UVSET0"/></diffuse>', text, count=1)
     Path(path).write_text(text, encoding="utf-8")
 
 
