@@ -110,7 +110,7 @@ class Originals:
 
     The first name is the file a loader is given; the others sit beside it (an OBJ's material
     and texture, a glTF's buffers). The stage files are saved from values made with ``model``
-    (a morphable model; default: one built here from 8 bodies, which takes a while).
+    (a morphable model; default: one built here from 16 bodies, which takes a while).
     """
 
     def __init__(self, model=None):
@@ -231,7 +231,7 @@ def _stage_values(body, model=None):
     from scapekit.rig import Rig
 
     if model is None:
-        model = build_model(synthesize_bodies(8, seed=3), explained=0.9)
+        model = build_model(synthesize_bodies(16, seed=3), explained=0.8)
     rng = np.random.default_rng(2)
     v, _ = body
     n_joints, k = model.n_joints, model.n_components
