@@ -194,3 +194,17 @@ def test_broken_gltf_is_refused_in_one_line(body, tmp_path, case):
         load_scan(file)
     message = str(info.value)
     assert "\n" not in message and file.name in message and expected in message, message
+
+
+def test_broken_skin_exits_2_with_one_line(body, tmp_path, capsys):
+    from scapekit.cli import main
+
+    vertices, faces = body
+    w = Writer()
+    w.node(root=True, mesh=w.mesh(vertices, faces), skin=0)
+    w.doc["skins"] = [{"joints": [0, 9]}]
+    file = w.glb(tmp_path / "character.glb")
+    assert main(["rig", str(file), "-o", str(tmp_path / "avatar.glb")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "joint node 9" in err[0], err
+    assert not (tmp_path / "avatar.glb").exists()
