@@ -102,7 +102,7 @@ template_viewer
 
 # %%
 tic = time.perf_counter()
-database = synthesize_bodies(N_BODIES, seed=SEED)
+database = synthesize_bodies(N_BODIES, seed=SEED, progress=True)
 print(f"{database.n_bodies} bodies in {time.perf_counter() - tic:.1f} s: "
       f"vertices {database.vertices.shape}, joints {database.joints.shape}")
 print("macro parameters:", ", ".join(database.parameter_names[:9]))
@@ -176,7 +176,7 @@ print(f"‖S_k − I‖: median {np.median(stretch):.3f}, 99th percentile {np.pe
 # real modes of body shape end and the small, noisy ones begin.
 
 # %%
-model = build_model(database)
+model = build_model(database, progress=True)
 
 info = model.info
 print(f"{info['n_components']} components explain {100 * info['explained']:.2f} % of the "
@@ -372,3 +372,95 @@ fig, ax = plt.subplots(figsize=(13, 3.5))
 plot_bodies(ax, lineup, model.faces, joints_list=lineup_joints, parents=model.parents,
             titles=lineup_titles)
 plt.show()
+
+# %% [markdown] tags=["solution"]
+# ## Solutions
+#
+# *For the instructor.* The cells below are tagged `solution` and collapsed. `scapekit lab`
+# leaves them out of the students' copies; `scapekit lab FOLDER --solutions` hands them out
+# in `FOLDER/solutions/`. The test suite runs them, so they keep working with the library.
+#
+# **1. Which component is height?** Each component's +1σ body against the mean body: its
+# height, and the girth of the waist band (an ellipse through the band's width and depth).
+# PCA finds the directions in which the database varies most, not named attributes, so the
+# leading components mix height with build; that is why notebook 05 regresses the
+# attributes on β instead of reading them off single components.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+def height_and_waist(vertices):
+    """Height (y extent) and the girth of the band at 58–62 % of it (Ramanujan's ellipse), m."""
+    y = vertices[:, 1]
+    low, height = y.min(), np.ptp(y)
+    band = vertices[(y > low + 0.58 * height) & (y < low + 0.62 * height)]
+    a, b = np.ptp(band[:, 0]) / 2, np.ptp(band[:, 2]) / 2
+    return height, np.pi * (3 * (a + b) - np.sqrt((3 * a + b) * (a + 3 * b)))
+
+
+h0, w0 = height_and_waist(model.body())
+changes = []
+for c in range(model.n_components):
+    beta = np.zeros(model.n_components)
+    beta[c] = 1.0
+    h, w = height_and_waist(model.body(beta))
+    changes.append((c, 100 * (h - h0), 100 * (w - w0)))
+print("β_c = +1σ    Δheight (cm)   Δwaist girth (cm)")
+for c, dh, dw in sorted(changes, key=lambda r: -abs(r[1]))[:5]:
+    print(f"  β{c:<9d} {dh:+10.2f}   {dw:+14.2f}")
+
+# %% [markdown] tags=["solution"]
+# **2. Is V'(β) really affine?** Yes, to rounding: `model.body(β)` is V̄ + Σ_c β_c B_c. It is
+# the Poisson solve of eq. 1 that makes it so — its system matrix depends on the template
+# only, so the solve is linear in the gradients, and the gradients S(β) are affine in β. A
+# step that is not linear in S (SCAPE's own per-triangle rotations, a polar decomposition, a
+# normalisation of the gradients) would break it, and with it the cheap evaluation fitting
+# relies on.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+rng = np.random.default_rng(1)
+a, b = rng.normal(size=(2, model.n_components))
+zero = model.body(np.zeros(model.n_components))
+gap = (model.body(a + b) - zero) - ((model.body(a) - zero) + (model.body(b) - zero))
+print(f"max |V'(a+b) − V'(0) − (V'(a) − V'(0)) − (V'(b) − V'(0))| = {1e3 * np.abs(gap).max():.2e} mm")
+assert np.abs(gap).max() < 1e-5  # metres: float32 rounding, nothing more
+
+# %% [markdown] tags=["solution"]
+# **3. Where does eq. 4 go wrong?** Per bone, the mean error over the four fresh bodies of
+# §5, uncorrected (eq. 4) and corrected. A joint's mean-value coordinates weigh the whole
+# surface, most heavily the part nearest the joint but never nothing elsewhere; when a body
+# changes shape unevenly (a bigger belly, longer legs) the far surface pulls the joint
+# along. The bones at the top of the list are the ones the learned correction has the most
+# to undo.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+plain_err = np.zeros(model.n_joints)
+fixed_err = np.zeros(model.n_joints)
+new_cases = [(c, beta) for c, beta in zip(cases, betas) if c[0] == "new"]
+for (_, true_body, true_joints), beta in new_cases:
+    model_body = model.body(beta)
+    truth = true_joints - true_body.mean(axis=0)
+    plain_err += 1e3 * np.linalg.norm(model.joints(beta, corrected=False) - model_body.mean(axis=0) - truth, axis=1)
+    fixed_err += 1e3 * np.linalg.norm(model.joints(beta) - model_body.mean(axis=0) - truth, axis=1)
+plain_err /= len(new_cases)
+fixed_err /= len(new_cases)
+print(f"{'bone':16s} {'eq. 4':>8s} {'corrected':>10s}   (mean error over the new bodies, mm)")
+for j in np.argsort(-plain_err)[:8]:
+    print(f"{model.bone_names[j]:16s} {plain_err[j]:8.1f} {fixed_err[j]:10.1f}")
+
+# %% [markdown] tags=["solution"]
+# **4. Rebuild with fewer bodies.** Thirty bodies span at most 29 directions, so the
+# threshold is met with fewer components, and the shape space is poorer: the `new` bodies'
+# surface error grows, and the joint correction, learned from 30 examples, helps less.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+small = build_model(synthesize_bodies(30, seed=SEED))
+print(f"30 bodies: {small.n_components} components for {100 * small.info['explained']:.2f} % "
+      f"(the {database.n_bodies}-body model: {model.n_components})")
+print(f"{'body':>4} {'surface':>9} {'eq. 4 MVC':>10} {'corrected':>10}   (new bodies, mean error, mm)")
+small_betas = small.project(np.stack([c[1] for c, _ in new_cases]))
+for n, ((_, true_body, true_joints), beta) in enumerate(zip([c for c, _ in new_cases], small_betas)):
+    model_body = small.body(beta)
+    truth = true_joints - true_body.mean(axis=0)
+    plain = small.joints(beta, corrected=False) - model_body.mean(axis=0)
+    corrected = small.joints(beta) - model_body.mean(axis=0)
+    surface = mean_mm(model_body - model_body.mean(axis=0), true_body - true_body.mean(axis=0))
+    print(f"{n:>4} {surface:>9.2f} {mean_mm(plain, truth):>10.2f} {mean_mm(corrected, truth):>10.2f}")

@@ -135,7 +135,7 @@ plt.show()
 # +Z).
 
 # %%
-model = load_or_build_model(N_BODIES, progress=print)
+model = load_or_build_model(N_BODIES, progress=True)
 print(f"model: {model.n_components} shape components, {model.n_joints} joints")
 
 from scapekit.fit.fit import _shoulder_yaws  # noqa: E402  (internal: the facing hypotheses)
@@ -194,7 +194,7 @@ options = FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS))
 print(f"pairs per round: {options.n_model_pairs} model→scan + {options.n_scan_pairs} scan→model, "
       f"from a fresh random {options.fraction:.0%} of each side, normals within {options.max_angle:g}°")
 tic = time.perf_counter()
-fit = fit_scan(scan, model, options=options, progress=print)
+fit = fit_scan(scan, model, options=options, progress=True)
 print(f"fit in {time.perf_counter() - tic:.1f} s: {fit.info['rounds']} rounds, "
       f"hypotheses {fit.info['hypothesis_s']:.1f} s, rounds {fit.info['fit_s']:.1f} s")
 print(fit.summary())
@@ -380,4 +380,127 @@ for ax, view in zip(axes, ("front", "side")):
                       cmap="magma", vmin=0, vmax=10, zorder=5)
     ax.set_title(f"{view}: {100 * far.mean():.1f}% of the scan > 5 mm from M'", fontsize=9)
 fig.colorbar(dots, ax=axes, shrink=0.6, label="scan to M' (mm)")
+plt.show()
+
+# %% [markdown] tags=["solution"]
+# ## Solutions
+#
+# *For the instructor.* The cells below are tagged `solution` and collapsed. `scapekit lab`
+# leaves them out of the students' copies; `scapekit lab FOLDER --solutions` hands them out
+# in `FOLDER/solutions/`. The test suite runs them, so they keep working with the library.
+#
+# Every exercise refits, so first one helper that grades a fit against its synthetic truth
+# as §5 does, and one that makes, writes and loads a scan like §1's.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+import dataclasses  # noqa: E402
+
+from scapekit.fit import FitWeights  # noqa: E402
+
+scratch = Path(tempfile.mkdtemp(prefix="scapekit-02-solutions-"))
+
+
+def scan_like(**changes):
+    """§1's synthetic scan with some of its settings changed; (truth, loaded scan)."""
+    settings = dict(pose="mild", target_verts=SCAN_VERTS, noise_mm=1.0, holes=2, crop_soles_mm=10,
+                    units="mm", up="z") | changes
+    truth = make_synthetic_scan(SCAN_SEED, **settings)
+    return truth, load_scan(truth.write(scratch / f"scan-{len(list(scratch.iterdir()))}.ply"))
+
+
+def grade(f, loaded=None, truth=None):
+    """§5's numbers for fit ``f`` of ``loaded`` (default: this notebook's scan), in mm."""
+    loaded = scan if loaded is None else loaded
+    truth = syn if truth is None else truth
+    joints = loaded.frame.to_model(truth.model_to_file(truth.true_joints))
+    vertices = loaded.frame.to_model(truth.model_to_file(truth.true_vertices_model_frame))
+    return {"body joints": 1000 * np.linalg.norm(f.joints - joints, axis=1)[body].mean(),
+            "vertex to vertex": 1000 * np.linalg.norm(f.vertices - vertices, axis=1).mean(),
+            "scan residual": 1000 * f.residuals.mean(),
+            "largest |β'|": np.abs(f.betas).max()}
+
+
+def table(fits):
+    """One row per named fit: the grades (mm; |β'| in σ)."""
+    keys = list(grade(fit))
+    print(f"{'':24s}" + "".join(f"{k:>18s}" for k in keys))
+    for name, (f, loaded, truth) in fits.items():
+        g = grade(f, loaded, truth)
+        print(f"{name:24s}" + "".join(f"{g[k]:18.2f}" for k in keys))
+
+
+# %% [markdown] tags=["solution"]
+# **1. Compatibility matters.** With every normal accepted, a model vertex on the inner arm
+# pairs with the chest beside it and an inner thigh with the other thigh: those pairs pull
+# the limbs inwards. The history starts lower (more, closer pairs — all "compatible") but
+# the joints of §5, which the surface distance does not see, are what to compare.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+any_angle = fit_scan(scan, model, options=dataclasses.replace(options, max_angle=180.0))
+table({"normals within 60°": (fit, scan, syn), "any normal": (any_angle, scan, syn)})
+fig, ax = plt.subplots(figsize=(7, 3))
+for f, label in ((fit, "normals within 60°"), (any_angle, "any normal")):
+    rounds_ = [h for h in f.history if h["stage"] == "fit"]
+    ax.plot([h["round"] + 1 for h in rounds_], [h["mean_pair_mm"] for h in rounds_], marker="o", label=label)
+ax.set(xlabel="round", ylabel="mean pair distance (mm)")
+ax.legend()
+plt.show()
+
+# %% [markdown] tags=["solution"]
+# **2. A T-posed scan.** The arm span along the shoulder line is wide, so the fit tries (or
+# goes straight to) the T-pose start. With `hypotheses=("rest",)` it must swing the arms
+# up from the A-pose by ICP alone: nearest pairs pull the model's arms into the scan's
+# flanks, and the arm joints come out far off.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+syn_t, scan_t = scan_like(pose="t-pose")
+fit_t = fit_scan(scan_t, model, options=options)
+for h in (h for h in fit_t.history if h["stage"] == "hypothesis"):
+    print(f"  tried yaw {h['yaw_deg']:7.1f}°, arms {h['arms']:7s}: {h['mean_pair_mm']:5.1f} mm")
+print(f"chosen: arms {fit_t.info['arms']}")
+fit_t_rest = fit_scan(scan_t, model, options=dataclasses.replace(options, hypotheses=("rest",)))
+table({"T-pose, all starts": (fit_t, scan_t, syn_t), "T-pose, rest start only": (fit_t_rest, scan_t, syn_t)})
+
+# %% [markdown] tags=["solution"]
+# **3. The shape prior.** A looser prior (`betas=3.0`) lets β reach further, so the surface
+# can follow the scan's noise and fill its holes with whatever shape fits best, and the
+# residuals may drop; but the residual only measures distance to the *surface*. A vertex
+# can slide along the surface and still lie on it, so the vertex-to-vertex error (the
+# correspondence) and the joints can get worse while the residuals get better. A tight
+# prior (`0.3`) keeps the body near the mean: larger residuals, a plausible body.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+priors = {f"betas={s:g}": fit_scan(scan, model, options=dataclasses.replace(options, weights=FitWeights(betas=s)))
+          for s in (0.3, 3.0)}
+table({"betas=1 (default)": (fit, scan, syn)} | {k: (f, scan, syn) for k, f in priors.items()})
+
+# %% [markdown] tags=["solution"]
+# **4. Harder scans.** More noise and holes raise the residuals first (the noise is in the
+# scan itself); the joints and the correspondence suffer less, as the pairs average the
+# noise out. In centimetres and Y up the loader finds the units and the axis, and the fit
+# sees the same body in the same frame: its numbers match §5's to within the scan's
+# resampling.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+syn_hard, scan_hard = scan_like(noise_mm=5.0, holes=10)
+syn_cm, scan_cm = scan_like(units="cm", up="y")
+print(f"cm / Y-up scan detected as units {scan_cm.units!r}, up {scan_cm.up!r}")
+table({"§1's scan": (fit, scan, syn),
+       "5 mm noise, 10 holes": (fit_scan(scan_hard, model, options=options), scan_hard, syn_hard),
+       "cm, Y up": (fit_scan(scan_cm, model, options=options), scan_cm, syn_cm)})
+
+# %% [markdown] tags=["solution"]
+# **5. Watch it converge.** The same seed draws the same pairs, so a fit of r rounds is the
+# first r rounds of a longer one. The first rounds turn and scale the body as a whole (the
+# skeleton is stiff); the limbs and the shape settle after.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+steps_ = [r for r in (1, 2, 4, 8) if r <= MAX_ROUNDS]
+stages = [fit_scan(scan, model, options=dataclasses.replace(options, max_rounds=r, min_rounds=r))
+          for r in steps_]
+fig, ax = plt.subplots(figsize=(3 * len(stages) + 2, 4))
+plot_bodies(ax, [face_camera(true_body)] + [face_camera(f.vertices) for f in stages], model.faces,
+            joints_list=[face_camera(true_joints)] + [face_camera(f.joints) for f in stages],
+            parents=model.parents, titles=["truth"] + [f"{r} round{'s' * (r > 1)}\n{grade(f)['body joints']:.0f} mm joints"
+                                                       for r, f in zip(steps_, stages)])
 plt.show()

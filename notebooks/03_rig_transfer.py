@@ -90,14 +90,15 @@ scan = load_scan(path)
 print(f"scan: {scan.n_scan_verts:,} vertices, {scan.n_scan_faces:,} triangles "
       f"({time.perf_counter() - tic:.1f} s)")
 
-model = load_or_build_model(N_BODIES, progress=print)
+model = load_or_build_model(N_BODIES, progress=True)
 names = list(model.bone_names)
 print(f"model: {model.n_components} shape components, {model.n_joints} joints, "
       f"{len(model.faces):,} triangles")
 
 # %%
 tic = time.perf_counter()
-fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
+fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)),
+               progress=True)
 print(f"fit in {time.perf_counter() - tic:.1f} s, {fit.info['rounds']} rounds; "
       f"quality check {'passed' if fit.passed else 'FAILED'}")
 if not fit.passed:
@@ -230,10 +231,11 @@ def gradient(weights):
 
 
 front = face_camera(scan.vertices)
+drawn = slice(None, None, max(1, scan.n_scan_verts // 50_000))  # ≤ ~50K dots: the same picture, faster
 fig, axes = plt.subplots(1, 3, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1, 1, 1.3]})
 for ax, r, label in zip(axes, (rig, rig_bary), ("harmonic (eq. 7)", "barycentric")):
     w = r.weights[:, bone]
-    dots = ax.scatter(front[:, 0], front[:, 1], c=w, s=0.3, cmap="viridis", vmin=0, vmax=1)
+    dots = ax.scatter(front[drawn, 0], front[drawn, 1], c=w[drawn], s=0.3, cmap="viridis", vmin=0, vmax=1)
     ax.set(aspect="equal", title=f"{BONE}: {label}")
     ax.axis("off")
 fig.colorbar(dots, ax=axes[:2], shrink=0.6, label="weight")
@@ -290,9 +292,111 @@ plt.show()
 #    fit.vertices, model.faces, model.weights)` returns `.boundary` and `.source`. Colour the
 #    scan by `.source` in a `MeshViewer`: where are the pinned vertices, and which vertices
 #    fell back to the barycentric baseline?
-# 3. **Resolution.** Rerun with `SCAPEKIT_SCAN_VERTS=5000` and `100000`. How do the jump
-#    statistics of §4 change for each method? The paper says barycentric transfer "would
-#    suffice" when |Z| < |V|: does it?
+# 3. **Resolution.** Rerun with `SCAPEKIT_SCAN_VERTS=14000` (about as dense as M'; a
+#    synthetic scan needs at least the template's 13,380 vertices) and `100000`. How do the
+#    jump statistics of §4 change for each method? The paper says barycentric transfer
+#    "would suffice" when |Z| < |V|: what do you see as |Z| approaches |V|?
 # 4. **A bad fit.** Fit with `FitOptions(max_rounds=1, min_rounds=1)` and rig with
 #    `throw=False`. How much worse are the copied joints and the eq. 6 joints? Which one
 #    degrades more gracefully, and why?
+
+# %% [markdown] tags=["solution"]
+# ## Solutions
+#
+# *For the instructor.* The cells below are tagged `solution` and collapsed. `scapekit lab`
+# leaves them out of the students' copies; `scapekit lab FOLDER --solutions` hands them out
+# in `FOLDER/solutions/`. The test suite runs them, so they keep working with the library.
+#
+# **1. The printed formula.** Eq. 6 as printed multiplies the interpolated m^j(z_i) by the
+# scan vertex area. But MVC weights on the template are not a density: where the template's
+# vertices crowd (hands, face) each carries a small area and a correspondingly small
+# coordinate. On a uniform scan the printed formula hands those regions the scan's own,
+# larger areas, over-weighting them — the joints are pulled towards the hands and the head.
+# `"density"` first divides by the model vertex area (coordinates per square metre), which
+# is why it reproduces the MVC joints exactly when the scan *is* the template.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+from scapekit.rig import harmonic_weights, transfer_joint_coordinates  # noqa: E402
+
+skeletons = {}
+for weighting in ("paper", "density", "none"):
+    coords = transfer_joint_coordinates(scan.vertices, scan.faces, fit.vertices, model.faces,
+                                        model.joint_regressor, area_weighting=weighting)
+    skeletons[weighting] = coords @ scan.vertices + rig.joint_offset
+for weighting, joints in skeletons.items():
+    err = 1000 * np.linalg.norm(joints - true_joints, axis=1)
+    moved = 1000 * np.linalg.norm(joints - skeletons["density"], axis=1)
+    most = sorted(body, key=lambda i: -moved[i])[:3]
+    print(f"{weighting:8s}: body joints mean {err[body].mean():5.1f} mm, max {err[body].max():5.1f} mm; "
+          f"moved most from 'density': " + ", ".join(f"{names[i]} {moved[i]:.0f} mm" for i in most))
+
+# %% [markdown] tags=["solution"]
+# **2. Where the pins are.** Called as written, `harmonic_weights` pairs as eq. 7 is printed
+# (`pairing="model"`): a scan vertex is pinned (`source == 0`) when it is the closest
+# compatible partner of a model vertex, so there are at most as many pins as M' has
+# vertices, spread over the body with M''s own density (dense on the hands and face), and
+# the harmonic fill (`1`) covers the rest. `rig_scan` uses `pairing="scan"`: every scan
+# vertex with a close, normal-compatible point on M' is pinned, and the fill is left to the
+# holes' rims, the cut soles, the armpits and the crotch, where no compatible partner
+# exists. The barycentric fallback (`2`) is for pieces of the scan no pin reaches (islands)
+# and degenerate triangles.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+kinds = ["pinned", "harmonic", "barycentric"]
+source_views = []
+for pairing in ("model", "scan"):
+    pins = harmonic_weights(scan.vertices, scan.faces, fit.vertices, model.faces, model.weights,
+                            pairing=pairing)
+    print(f"pairing={pairing!r:8s}: " + ", ".join(f"{kinds[k]} {100 * np.mean(pins.source == k):.1f}%"
+                                                  for k in range(3)))
+    source_view = MeshViewer(scan.vertices, scan.faces, width=380, height=500)
+    source_view.set_scalar(pins.source.astype(float), cmap="viridis", vmin=0, vmax=2)
+    source_views.append(source_view.widget)
+display(widgets.HBox(source_views))
+
+# %% [markdown] tags=["solution"]
+# **3. Resolution.** The same recipe on a 14,000-vertex scan, compared with §4's numbers at
+# this notebook's resolution (100,000 vertices at full size). When the scan is about as
+# dense as M', most scan vertices project onto triangles of their own and the barycentric
+# weights are about as smooth as the scan can show: the two methods' jump statistics come
+# close, which is the paper's point that barycentric transfer would suffice for |Z| < |V|.
+# At ~100K vertices many scan vertices share each coarse triangle of M', and the barycentric
+# kinks appear as the heavy tail of the histogram.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+def jump_statistics(loaded, fitted):
+    """99th percentile of |Δw| per mm of BONE's weight along the scan's edges, both methods."""
+    e = np.concatenate([loaded.faces[:, [0, 1]], loaded.faces[:, [1, 2]], loaded.faces[:, [2, 0]]])
+    length = 1000 * np.linalg.norm(loaded.vertices[e[:, 0]] - loaded.vertices[e[:, 1]], axis=1)
+    ok = length > 1e-3
+    out = {}
+    for method in ("harmonic", "barycentric"):
+        w = rig_scan(loaded, fitted, model, method=method, throw=False).weights[:, bone]
+        out[method] = np.percentile(np.abs(w[e[ok, 0]] - w[e[ok, 1]]) / length[ok], 99)
+    return out
+
+
+coarse_syn = make_synthetic_scan(SCAN_SEED, pose="mild", target_verts=14_000, noise_mm=1.0, holes=2,
+                                 crop_soles_mm=10, units="mm", up="z")
+coarse = load_scan(coarse_syn.write(path.with_name("scan-14000.ply")))
+coarse_fit = fit_scan(coarse, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
+for label, loaded, fitted in ((f"{coarse.n_scan_verts:,} vertices", coarse, coarse_fit),
+                              (f"{scan.n_scan_verts:,} vertices (§4)", scan, fit)):
+    stats = jump_statistics(loaded, fitted)
+    print(f"{label:24s} 99th pct |Δw|/mm: harmonic {stats['harmonic']:.4f}, "
+          f"barycentric {stats['barycentric']:.4f}")
+
+# %% [markdown] tags=["solution"]
+# **4. A bad fit.** After one round M' is off, and both skeletons suffer. The copied joints
+# sit wherever the bad M' put them. The eq. 6 joints are weighted means of the *scan's*
+# vertices, so they stay inside the scan's limbs and degrade more gracefully: a misfit moves
+# which scan vertices a joint averages, not where the scan is.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+bad_fit = fit_scan(scan, model, options=FitOptions(max_rounds=1, min_rounds=1))
+bad_rig = rig_scan(scan, bad_fit, model, throw=False)
+for label, f, r in (("full fit", fit, rig), ("one round", bad_fit, bad_rig)):
+    copied = 1000 * np.linalg.norm(f.joints - true_joints, axis=1)[body].mean()
+    carried = 1000 * np.linalg.norm(r.joints - true_joints, axis=1)[body].mean()
+    print(f"{label:10s}: fit {f.stats['mean_mm']:5.1f} mm mean; joints copied from M' {copied:5.1f} mm, "
+          f"eq. 6 {carried:5.1f} mm")

@@ -72,8 +72,9 @@ METHODS = ("harmonic", "barycentric", "boneheat")
 # %%
 syn = make_synthetic_scan(1004, pose="rest", target_verts=SCAN_VERTS, noise_mm=1.0, holes=2, yaw=0.0)
 scan = load_scan(syn.write(Path(tempfile.mkdtemp(prefix="scapekit-04-")) / "scan.ply"))
-model = load_or_build_model(N_BODIES, progress=print)
-fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
+model = load_or_build_model(N_BODIES, progress=True)
+fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)),
+               progress=True)
 print(f"{scan.n_scan_verts:,} vertices; fit {fit.stats['mean_mm']:.2f} mm ({'passed' if fit.passed else 'FAILED'})")
 rigs = {}
 for method in METHODS:
@@ -178,7 +179,8 @@ fig, axes = plt.subplots(1, len(METHODS), figsize=(4 * len(METHODS), 5))
 for ax, (m, rig) in zip(axes, rigs.items()):
     posed, _ = pose_rig(rig, theta, scan.vertices)
     e = 1000 * np.linalg.norm(posed - truth, axis=1)
-    order = np.argsort(posed[:, 2])  # draw back to front
+    # back to front; ≤ ~50K dots (every other vertex of a 100K scan): the same picture, faster
+    order = np.argsort(posed[:, 2])[::max(1, len(posed) // 50_000)]
     dots = ax.scatter(posed[order, 0], posed[order, 1], c=e[order], s=0.4, cmap="magma", vmin=0, vmax=20)
     ax.set(aspect="equal", title=f"{m}: mean {e.mean():.1f} mm")
     ax.axis("off")
@@ -194,5 +196,87 @@ plt.show()
 # 2. **The pins.** `scapekit.rig.harmonic_weights(..., pairing="model")` is eq. 7 exactly as
 #    printed (pins only at the closest partners of model vertices). Compare its ½·L1 and
 #    posed errors with the default `pairing="scan"`. Why does pinning more help here?
-# 3. **Resolution.** Rerun at 5,000 and 100,000 scan vertices (`SCAPEKIT_SCAN_VERTS`). Which
-#    method's error depends most on how much denser the scan is than M'?
+# 3. **Resolution.** Rerun at 14,000 and 100,000 scan vertices (`SCAPEKIT_SCAN_VERTS`; a
+#    synthetic scan needs at least the template's 13,380). Which method's error depends most
+#    on how much denser the scan is than M'?
+
+# %% [markdown] tags=["solution"]
+# ## Solutions
+#
+# *For the instructor.* The cells below are tagged `solution` and collapsed. `scapekit lab`
+# leaves them out of the students' copies; `scapekit lab FOLDER --solutions` hands them out
+# in `FOLDER/solutions/`. The test suite runs them, so they keep working with the library.
+#
+# **1. Islands.** 200 loose triangles a few centimetres off the surface, added to the scan
+# (same fit: the dust changes nothing about the body). Barycentric transfer projects every
+# vertex, dust included, so every row is defined. Harmonic interpolation pins vertices that
+# have a compatible model partner; a speck no model vertex pairs with is an island without
+# a pinned vertex, where L h = 0 has no unique solution — scapekit falls back to the
+# barycentric weights there and says so in `rig.report`. Bone heat solves on the whole mesh
+# too; read its report for how it treats pieces no bone sees.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+import dataclasses  # noqa: E402
+
+from scapekit.geometry import vertex_normals  # noqa: E402
+from scapekit.rig import harmonic_weights  # noqa: E402
+
+rng = np.random.default_rng(4)
+anchors = scan.vertices[rng.choice(scan.n_scan_verts, 200, replace=False)]
+centres = anchors + rng.normal(scale=0.03, size=anchors.shape)
+corners = centres[:, None, :] + rng.normal(scale=0.003, size=(200, 3, 3))
+dust_faces = scan.n_scan_verts + np.arange(600).reshape(200, 3)
+V_dusty = np.vstack([scan.vertices, corners.reshape(-1, 3)])
+F_dusty = np.vstack([scan.faces, dust_faces])
+dusty = dataclasses.replace(scan, vertices=V_dusty, faces=F_dusty, normals=vertex_normals(V_dusty, F_dusty),
+                            uvs=None, vertex_colors=None, texture=None)
+for method in METHODS:
+    r = rig_scan(dusty, fit, model, method=method, throw=False)
+    w = r.weights
+    valid = np.isfinite(w).all(axis=1) & (np.abs(w.sum(axis=1) - 1) < 1e-3) & (w >= -1e-6).all(axis=1)
+    islands = {k: v for k, v in r.report.items() if "island" in k or "barycentric" in k}
+    print(f"{method:12s}: {valid.sum():,} of {len(w):,} rows valid (dust: {valid[-600:].sum()} of 600); {islands}")
+
+# %% [markdown] tags=["solution"]
+# **2. The pins.** `pairing="model"` pins only the scan vertices that are the closest
+# partners of model vertices: about as many pins as M' has vertices, so on a denser scan
+# most vertices are filled by L h = 0 — smooth, but smoothed across places where the
+# true weights change quickly (joints). `pairing="scan"` pins every scan vertex with a
+# compatible point on M', so the harmonic fill is left only where the pairing is not
+# trustworthy. More pins, closer to the transferred (here: nearly true) weights.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+theta = pose_from(*poses["everything"])
+truth, _ = pose_rig(rigs["harmonic"], theta, scan.vertices, weights=true_w)
+for pairing in ("model", "scan"):
+    hw = harmonic_weights(scan.vertices, scan.faces, fit.vertices, model.faces, model.weights, pairing=pairing)
+    half_l1 = 0.5 * np.abs(hw.weights - true_w).sum(axis=1).mean()
+    posed, _ = pose_rig(rigs["harmonic"], theta, scan.vertices, weights=hw.weights)
+    print(f"pairing={pairing!r:8s}: {len(hw.boundary):,} pinned vertices; ½·L1 {half_l1:.4f}; "
+          f"'everything' pose {1000 * np.linalg.norm(posed - truth, axis=1).mean():.2f} mm from the truth")
+
+# %% [markdown] tags=["solution"]
+# **3. Resolution.** The three methods on a 14,000-vertex scan of the same body (about as
+# dense as M'), against §2's numbers at this notebook's resolution (100,000 vertices at full
+# size). Compare how each method's error moves: barycentric transfer is the one tied to M''s
+# triangles — on a scan about as dense as M' each scan vertex sits on a triangle of its own,
+# on a dense scan the facets of M' and the projection's limb mistakes cover many vertices —
+# while the harmonic weights follow the scan's own surface and bone heat ignores M'.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+def half_l1_by_method(loaded, truth_syn, fitted):
+    """Mean ½·L1 distance to the true weights of each method's weights on ``loaded``."""
+    body_true = loaded.frame.to_model(truth_syn.model_to_file(truth_syn.true_vertices_model_frame))
+    P_true, _ = interpolation_matrix(loaded.vertices, body_true, template.faces)
+    w_true = np.asarray(P_true @ model.weights)
+    return {m: 0.5 * np.abs(rig_scan(loaded, fitted, model, method=m, throw=False).weights - w_true).sum(axis=1).mean()
+            for m in METHODS}
+
+
+coarse_syn = make_synthetic_scan(1004, pose="rest", target_verts=14_000, noise_mm=1.0, holes=2, yaw=0.0)
+coarse = load_scan(coarse_syn.write(Path(tempfile.mkdtemp(prefix="scapekit-04-")) / "scan-14000.ply"))
+coarse_fit = fit_scan(coarse, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
+for label, loaded, truth_syn, fitted in ((f"{coarse.n_scan_verts:,} vertices", coarse, coarse_syn, coarse_fit),
+                                         (f"{scan.n_scan_verts:,} vertices (§2)", scan, syn, fit)):
+    errors = half_l1_by_method(loaded, truth_syn, fitted)
+    print(f"{label:24s}" + "".join(f"  {m} {e:.4f}" for m, e in errors.items()))

@@ -78,8 +78,9 @@ tic = time.perf_counter()
 syn = make_synthetic_scan(SCAN_SEED, pose="rest", target_verts=SCAN_VERTS, noise_mm=0.5)
 path = syn.write(Path(tempfile.mkdtemp(prefix="scapekit-05-")) / "scan.ply")
 scan = load_scan(path)
-model = load_or_build_model(N_BODIES, progress=print)
-fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
+model = load_or_build_model(N_BODIES, progress=True)
+fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)),
+               progress=True)
 rig = rig_scan(scan, fit, model, throw=not FORCE)
 print(f"{scan.n_scan_verts:,} scan vertices; fit {fit.stats['mean_mm']:.2f} mm mean "
       f"({'passed' if fit.passed else 'FAILED'}); rigged; {time.perf_counter() - tic:.1f} s")
@@ -109,7 +110,7 @@ for name, value in measure(body, faces=model.faces).items():
 # so its cross-validated R² is low — that is the honest number, not a bug.
 
 # %%
-regression = load_or_build_regression(model, progress=print)
+regression = load_or_build_regression(model, progress=True)
 print(regression.summary())
 
 fig, ax = plt.subplots(figsize=(4.5, 3.5))
@@ -308,3 +309,81 @@ print({k: renderer.describe()[k] for k in ("look", "antialiasing", "shading")})
 # 3. **Batches.** On the command line, `scapekit stimuli SCAN --grid height=-8:8:4
 #    --grid weight=-4:4:4 -o stimuli` writes every variant as GLB + PNG with a manifest.
 #    Kill it half-way (Ctrl-C) and run it again: what is redone?
+
+# %% [markdown] tags=["solution"]
+# ## Solutions
+#
+# *For the instructor.* The cells below are tagged `solution` and collapsed. `scapekit lab`
+# leaves them out of the students' copies; `scapekit lab FOLDER --solutions` hands them out
+# in `FOLDER/solutions/`. The test suite runs them, so they keep working with the library.
+#
+# **1. Held vs correlated.** "Taller, all else held" keeps the legs and arms at their old
+# length, so the extra height goes into the torso and neck; "taller, the rest following
+# the database" lengthens the limbs too, the way taller people in the database have longer
+# legs — usually the more natural-looking of the two. `conditional_change` prints that
+# expected change of every attribute.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+expected = regression.conditional_change({"height": 8.0})
+print("with height +8 cm, the database expects (cm):",
+      ", ".join(f"{a} {d:+.1f}" for a, d in zip(ATTRIBUTES, expected)))
+pair = [("taller, others held", reshaper.reshape({"height": 8.0})),
+        ("taller, correlated", reshaper.reshape({"height": 8.0}, correlated=True))]
+fig, axes = plt.subplots(1, 3, figsize=(9, 4.2))
+for ax, (label, v) in zip(axes, [("original", scan.vertices)] + [(k, r.vertices) for k, r in pair]):
+    c = v.mean(axis=0)
+    ax.imshow(render_views((v - c) @ upright + c, scan.faces, height=360, extent=2.1,
+                           floor=float(scan.vertices[:, 1].min())))
+    ax.set(title=label)
+    ax.axis("off")
+plt.show()
+for label, r in pair:
+    print(f"{label:22s} legs {r.achieved['leg_length'] - r.before['leg_length']:+.1f} cm, "
+          f"arms {r.achieved['arm_length'] - r.before['arm_length']:+.1f} cm")
+
+# %% [markdown] tags=["solution"]
+# **2. The normal term.** A stretch by 1.2 along X, applied to M' and carried onto the scan
+# with `DeformationTransfer.apply`, against the scan stretched the same way. The transfer
+# keeps each triangle's normal direction (Q = J + n nᵀ), so it cannot tilt a normal the way
+# the stretch does; the Poisson solve absorbs most of the mismatch, leaving an error that is
+# largest where the surface is oblique to the stretch (shoulders, the sides of the chest
+# and hips) and near zero where the surface faces along X or across it.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+m_prime = reshaper.body(fit.betas)[0]
+centre = m_prime.mean(axis=0)
+stretch = np.array([1.2, 1.0, 1.0])
+carried = reshaper.transfer.apply((m_prime - centre) * stretch + centre)
+wanted = (scan.vertices - centre) * stretch + centre
+miss = 1000 * np.linalg.norm(carried - wanted, axis=1)
+print(f"stretch 1.2 along X: error mean {miss.mean():.1f} mm, 95th percentile {np.percentile(miss, 95):.1f} mm, "
+      f"max {miss.max():.1f} mm (the stretch moves vertices up to "
+      f"{1000 * np.abs(wanted - scan.vertices).max():.0f} mm)")
+fig, ax = plt.subplots(figsize=(4, 5))
+front = (scan.vertices - centre) @ upright
+dots = ax.scatter(front[:, 0], front[:, 1], c=miss, s=0.3, cmap="magma", vmin=0, vmax=np.percentile(miss, 99))
+ax.set(aspect="equal", title="error of the transfer (mm)")
+ax.axis("off")
+fig.colorbar(dots, ax=ax, shrink=0.6)
+plt.show()
+
+# %% [markdown] tags=["solution"]
+# **3. Batches.** The same as `scapekit stimuli`, from Python, on a 2 × 2 grid. To play the
+# interrupted run, one variant's GLB is deleted after the batch, as if the process had been
+# killed while writing it. The rerun checks every file against the manifest's SHA-256:
+# the complete variants are kept, only the missing one is written again (and temporaries
+# of a killed run are removed first).
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+from scapekit.export import AvatarParts  # noqa: E402
+from scapekit.reshape.stimuli import make_stimuli, parse_grid  # noqa: E402
+
+batch = Path(tempfile.mkdtemp(prefix="scapekit-05-stimuli-")) / "stimuli"
+grids = [parse_grid("height=-4:4:8"), parse_grid("weight=-2:2:4")]
+parts = AvatarParts.from_rig(scan, rig)
+first = make_stimuli(reshaper, parts, grids, batch, workers=0)
+(batch / first[-1]["glb"]).unlink()  # "killed" while writing the last variant
+lines = []
+again = make_stimuli(reshaper, parts, grids, batch, workers=0, progress=lines.append)
+print("\n".join(lines))
+print(f"{len(again)} variants in the manifest; files: {sorted(p.name for p in batch.iterdir())}")

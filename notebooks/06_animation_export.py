@@ -65,7 +65,7 @@ SCAN_VERTS = int(os.environ.get("SCAPEKIT_SCAN_VERTS", "20000" if SMALL else "10
 MAX_ROUNDS = int(os.environ.get("SCAPEKIT_MAX_ROUNDS", "6" if SMALL else "24"))
 FORCE = SMALL
 LEG_CHANGES = (-6.0, 0.0, 6.0)  # cm of leg length for the three walkers
-STEP = 3 if SMALL else 1        # show every STEP-th key of the clip
+STEP = 3 if SMALL else 2        # show every STEP-th key of the clip (15 fps at full size: half the data)
 OUT = Path(tempfile.mkdtemp(prefix="scapekit-06-"))
 
 # %% [markdown]
@@ -77,8 +77,9 @@ OUT = Path(tempfile.mkdtemp(prefix="scapekit-06-"))
 tic = time.perf_counter()
 syn = make_synthetic_scan(1006, pose="rest", target_verts=SCAN_VERTS, noise_mm=0.5, yaw=0.0)
 scan = load_scan(syn.write(OUT / "scan.ply"))
-model = load_or_build_model(N_BODIES, progress=print)
-fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
+model = load_or_build_model(N_BODIES, progress=True)
+fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)),
+               progress=True)
 rig = rig_scan(scan, fit, model, throw=not FORCE)
 reshaper = Reshaper(scan, fit, model, load_or_build_regression(model), rig, throw=not FORCE)
 print(f"ready in {time.perf_counter() - tic:.1f} s; the scan's leg length is "
@@ -195,3 +196,66 @@ else:
 #    thighs? What in the retargeting keeps them there?
 # 3. **Mixamo.** Rig with the mixamo skeleton (`load_or_build_model(skeleton="mixamo")`
 #    builds a model with it) and export. Which bones does the walk drive?
+
+# %% [markdown] tags=["solution"]
+# ## Solutions
+#
+# *For the instructor.* The cells below are tagged `solution` and collapsed. `scapekit lab`
+# leaves them out of the students' copies; `scapekit lab FOLDER --solutions` hands them out
+# in `FOLDER/solutions/`. The test suite runs them, so they keep working with the library.
+#
+# **1. In place.** With `in_place=True` the hips keep their sway and bob but no longer
+# travel. A game engine wants the clip in place: its character controller moves the
+# avatar (and loops the clip without the avatar snapping back). A film shot or a stimulus
+# wants root motion, so the feet plant on the ground instead of sliding.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+def hips_path(clip, joints):
+    """World positions of the pelvis over a clip, (n_keys, 3) metres."""
+    _, world = pose_clip(clip, rest_frames=rig.bone_rotations, joints=joints, parents=rig.parents,
+                         bone_names=rig.bone_names)
+    return world[:, PELVIS]
+
+
+for in_place in (False, True):
+    hips = hips_path(walk_cycle_for_rig(rig, in_place=in_place), rig.joints)
+    print(f"in_place={in_place!s:5s}: hips travel {100 * np.linalg.norm(hips[-1, [0, 2]] - hips[0, [0, 2]]):5.1f} cm "
+          f"per cycle, bob {100 * np.ptp(hips[:, 1]):.1f} cm")
+
+# %% [markdown] tags=["solution"]
+# **2. Arms.** The clip is carried over as each bone's *rotation change* relative to its own
+# rest frame, and the rest frames come from the reshaped skeleton (eq. 6). Longer or
+# shorter arms swing through the same angles about their own shoulders, so the hands still
+# pass beside the thighs — reaching lower or higher on them.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+bones = list(rig.bone_names)
+hand, thigh = bones.index("hand_l"), bones.index("thigh_l")
+for change in (-6.0, 0.0, 6.0):
+    r = reshaper.reshape({"arm_length": change})
+    clip = walk_cycle_for_rig(dataclasses.replace(rig, joints=r.joints))
+    _, world = pose_clip(clip, rest_frames=rig.bone_rotations, joints=r.joints, parents=rig.parents,
+                         bone_names=rig.bone_names)
+    side = 100 * np.abs(world[:, hand, 0] - world[:, thigh, 0])
+    drop = 100 * (world[:, thigh, 1] - world[:, hand, 1])
+    print(f"arms {change:+.0f} cm ({r.achieved['arm_length']:.1f} cm): hand beside the thigh at "
+          f"{side.min():.0f}–{side.max():.0f} cm to the side, {drop.min():.0f}–{drop.max():.0f} cm below its top")
+
+# %% [markdown] tags=["solution"]
+# **3. Mixamo.** A model built with the mixamo skeleton, fitted and rigged the same way; its
+# walk is the same CC0 clip through the mixamo bone map. The bones it drives are those
+# whose rotation changes over the cycle (printed below): the bones the bone map pairs with
+# a keyed bone of MakeHuman's walk; every other bone keeps its rest rotation.
+
+# %% tags=["solution"] jupyter={"source_hidden": true}
+mixamo = load_or_build_model(N_BODIES, skeleton="mixamo", progress=True)
+mixamo_fit = fit_scan(scan, mixamo, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)))
+mixamo_rig = rig_scan(scan, mixamo_fit, mixamo, throw=not FORCE)
+mixamo_clip = walk_cycle_for_rig(mixamo_rig)
+moving = sorted(b for b, q in mixamo_clip["rotations"].items() if np.ptp(np.asarray(q), axis=0).max() > 1e-4)
+still = [b for b in mixamo_rig.bone_names if b not in moving]
+print(f"mixamo: {len(mixamo_rig.bone_names)} bones; the walk drives {len(moving)}: {', '.join(moving)}")
+print(f"left at rest: {len(still)} (e.g. {', '.join(still[:6])})")
+path_mixamo = write_avatar(OUT / "walker-mixamo.glb", AvatarParts.from_rig(scan, mixamo_rig),
+                           scan.vertices, mixamo_rig.joints)
+print(f"{path_mixamo.name}: {path_mixamo.stat().st_size / 1e6:.1f} MB")

@@ -1,16 +1,24 @@
-"""Notebook 05 in a real browser: JupyterLab on loopback, driven by Playwright in headless
-Debian Chromium.
+"""The course in a real browser, as a student meets it: JupyterLab on loopback, driven by
+Playwright in headless Debian Chromium.
 
-The test converts ``notebooks/05_reshaping.py`` (jupytext) to ``.ipynb`` in a temporary
-folder, starts JupyterLab on ``127.0.0.1`` (a free port, a random token, its own config,
-data, runtime, settings and workspace folders), opens the notebook, runs all cells, waits for
-them to finish, moves the ``height`` slider with the keyboard, and asserts:
+The test makes a student's course folder the way ``scapekit lab`` does (the six text
+notebooks, jupytext py:percent, solutions left out) and puts a plain script beside them,
+starts JupyterLab there (a free port, a random token, its own config, data, runtime,
+settings and workspace folders; the environment's extensions, as installed by pip), and in
+the file browser:
 
-(a) the WebGL canvas changed (element screenshots before and after, compared pixel by pixel);
-(b) the measurement readout (the ``scapekit-readout`` HTML table) changed;
-(c) the page logged no JavaScript error (console ``error`` messages and uncaught page errors);
-(d) no request left loopback: every request to another host is aborted and recorded, and the
-    test fails listing them.
+1. double-clicks ``helper.py`` (a plain script): it opens in the text editor;
+2. double-clicks ``01_model_building.py``: it opens as a notebook panel with the notebook's
+   cells (the ``scapekit-course`` JupyterLab extension's doing; screenshot saved);
+3. double-clicks ``05_reshaping.py``, runs all its cells, moves the ``height`` slider with
+   the keyboard, and asserts:
+
+   (a) the WebGL canvas changed (element screenshots before and after, pixel by pixel);
+   (b) the measurement readout (the ``scapekit-readout`` HTML table) changed;
+   (c) the page logged no JavaScript error (console ``error`` messages and uncaught page
+       errors);
+   (d) no request left loopback: every request to another host is aborted and recorded, and
+       the test fails listing them.
 
 Screenshots go to ``$SCAPEKIT_ARTIFACTS`` (default ``test-artifacts/browser/`` in the
 checkout, git-ignored) and their paths are printed.
@@ -41,7 +49,9 @@ import pytest
 from _browser import HARMLESS_CONSOLE_ERRORS, LAUNCH_ARGS, _missing, _png, chromium  # noqa: F401 (fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
-NOTEBOOK = ROOT / "notebooks" / "05_reshaping.py"
+DOUBLE_CLICKED = "01_model_building.py"  # opened and checked as a notebook panel
+NOTEBOOK = "05_reshaping.py"  # opened, run and driven
+SCRIPT = "helper.py"  # a plain script beside the course: must stay a text file
 
 # The notebook's own knobs, set small for the browser run: the point here is rendering and
 # interaction, not fit quality (tests/test_notebooks.py runs it at its CI size).
@@ -50,7 +60,7 @@ KERNEL_ENV = {
     "SCAPEKIT_SCAN_VERTS": "14000",  # the synthetic scan needs >= the template's 13,380
     "SCAPEKIT_MAX_ROUNDS": "3",
 }
-RUN_ALL_TIMEOUT_S = 240
+RUN_ALL_TIMEOUT_S = 600  # ~1-2 min on a quiet machine; the shared 2 cores can be 5x slower
 SLIDER = "height"
 SLIDER_STEPS = 8  # ArrowRight presses; the sliders step by 0.5 cm, so +4 cm
 
@@ -78,16 +88,22 @@ def artifacts() -> Path:
 
 @pytest.fixture
 def jupyterlab(tmp_path):
-    """A JupyterLab server on 127.0.0.1 serving a folder that holds notebook 05 as .ipynb."""
-    jupytext = pytest.importorskip("jupytext")
+    """A JupyterLab server on 127.0.0.1 serving a student's course folder, as ``scapekit lab``
+    makes it, with a plain script beside the notebooks."""
+    pytest.importorskip("jupytext")
     try:
         import jupyterlab  # noqa: F401
     except ImportError:
         _missing("jupyterlab is not installed (pip install -e '.[notebooks]')")
+    from scapekit.lab import copy_course, lab_extension_installed
 
-    work = tmp_path / "notebooks"
-    work.mkdir()
-    jupytext.write(jupytext.read(NOTEBOOK), work / "05_reshaping.ipynb")
+    assert lab_extension_installed(), (
+        "the scapekit-course JupyterLab extension is not installed in this environment "
+        f"({sys.prefix}/share/jupyter/labextensions/scapekit-course); reinstall scapekit: "
+        "pip install -c constraints.txt -e '.[dev]'")
+    work = tmp_path / "course"
+    copy_course(work)
+    (work / SCRIPT).write_text('"""Not a notebook: a student\'s own script."""\n\nprint("hello")\n')
 
     home = tmp_path / "jupyter"
     config, settings = home / "config", home / "settings"
@@ -138,7 +154,7 @@ def jupyterlab(tmp_path):
                 pytest.fail("jupyter lab did not answer within 60 s")
             time.sleep(0.3)
     try:
-        yield {"base": base, "token": token, "log": tmp_path / "jupyterlab.log"}
+        yield {"base": base, "token": token, "log": tmp_path / "jupyterlab.log", "folder": work}
     finally:
         proc.terminate()
         try:
@@ -150,6 +166,15 @@ def jupyterlab(tmp_path):
 
 
 # JavaScript run in the page; `window.jupyterapp` exists thanks to expose_app_in_browser.
+# What the main area shows once the document `name` is open and loaded: a notebook panel
+# (and its cell count) or a text editor.
+_OPENED = """(name) => {
+  const w = window.jupyterapp && window.jupyterapp.shell.currentWidget;
+  if (!w || !w.context || w.context.path !== name || !w.context.isReady) return null;
+  const notebook = w.node.classList.contains('jp-NotebookPanel');
+  return {notebook: notebook, editor: !!w.node.querySelector('.jp-FileEditor'),
+          cells: notebook ? w.content.widgets.length : null};
+}"""
 _NOTEBOOK_READY = """() => {
   const app = window.jupyterapp;
   const panel = app && app.shell.currentWidget;
@@ -182,8 +207,11 @@ _CELL_ERRORS = """() => {
 }"""
 
 
-def test_notebook05_slider_redraws_in_chromium(chromium, jupyterlab, artifacts, capsys):
+def test_double_click_opens_notebooks_and_slider_redraws(chromium, jupyterlab, artifacts, capsys):
+    import jupytext
     from playwright.sync_api import sync_playwright
+
+    n_cells = len(jupytext.read(jupyterlab["folder"] / DOUBLE_CLICKED).cells)
 
     console_errors: list[str] = []
     page_errors: list[str] = []
@@ -231,14 +259,36 @@ def test_notebook05_slider_redraws_in_chromium(chromium, jupyterlab, artifacts, 
             page.on("websocket", on_websocket)
 
             base, token = jupyterlab["base"], jupyterlab["token"]
-            page.goto(f"{base}/lab/tree/05_reshaping.ipynb?reset&token={token}")
-            page.wait_for_function(_NOTEBOOK_READY, timeout=90_000, polling=250)
+            page.goto(f"{base}/lab?reset&token={token}")
+
+            def double_click(name: str) -> dict:
+                """Double-click ``name`` in the file browser; what opened (see _OPENED)."""
+                item = page.locator(".jp-DirListing-item", has_text=name).first
+                item.wait_for(state="visible", timeout=90_000)
+                item.dblclick()
+                return page.wait_for_function(_OPENED, arg=name, timeout=60_000,
+                                              polling=250).json_value()
+
+            script = double_click(SCRIPT)
+            opened = double_click(DOUBLE_CLICKED)
+            page.locator(".jp-NotebookPanel .jp-Cell").nth(n_cells - 1).wait_for(timeout=30_000)
+            shot(page, "01_double_clicked_notebook.png")
             timings["lab_ready_s"] = time.monotonic() - t0
+            assert script == {"notebook": False, "editor": True, "cells": None}, (
+                f"{SCRIPT}, a plain script, did not open in the text editor: {script}")
+            assert opened["notebook"] and opened["cells"] == n_cells, (
+                f"double-clicking {DOUBLE_CLICKED} did not open a notebook panel with its "
+                f"{n_cells} cells: {opened}")
+
+            double_click(NOTEBOOK)
+            page.wait_for_function(_NOTEBOOK_READY, timeout=90_000, polling=250)
+            timings["notebook_ready_s"] = time.monotonic() - t0 - timings["lab_ready_s"]
 
             page.evaluate(_RUN_ALL)
             page.wait_for_function("() => window.__scapekitRunAll !== null",
                                    timeout=RUN_ALL_TIMEOUT_S * 1000, polling=500)
-            timings["run_all_s"] = time.monotonic() - t0 - timings["lab_ready_s"]
+            timings["run_all_s"] = (time.monotonic() - t0 - timings["lab_ready_s"]
+                                    - timings["notebook_ready_s"])
             result = page.evaluate("() => window.__scapekitRunAll")
             cell_errors = page.evaluate(_CELL_ERRORS)
             shot(page, "05_page_after_run_all.png")
