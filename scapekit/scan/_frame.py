@@ -90,8 +90,10 @@ def _detect_units(path, height, up):
 
 
 def nearest_unit(scale: float) -> str:
-    """The named unit (``UNIT_SCALES``) nearest ``scale`` metres per file unit, in log scale."""
-    return min(UNIT_SCALES, key=lambda u: abs(np.log(UNIT_SCALES[u] / scale)))
+    """The named unit (``UNIT_SCALES``) within 10 % of ``scale`` metres per file unit, else
+    ``"scaled"`` (a file in no unit: ``ScanFrame.scale`` says how many metres a unit is)."""
+    unit = min(UNIT_SCALES, key=lambda u: abs(np.log(UNIT_SCALES[u] / scale)))
+    return unit if abs(np.log(UNIT_SCALES[unit] / scale)) < np.log(1.1) else "scaled"
 
 
 def scale_and_units(path, height, up, *, units=None, height_cm=None, declared=None):

@@ -147,8 +147,8 @@ class Scan:
         The one transform from the file's frame into the model frame.
     units : str
         The file's unit: ``"m"``, ``"cm"``, ``"mm"``, ``"dm"``, ``"in"`` or ``"km"``; with a
-        given height (``load_scan(height_cm=...)``) the named unit nearest the scale it set
-        (``frame.scale`` is the exact one).
+        given height (``load_scan(height_cm=...)``) or a declared unit, the named unit within
+        10 % of the scale that set, else ``"scaled"`` (``frame.scale`` is the exact scale).
     up : str
         The file's axis that points up: ``"y"``, ``"-y"``, ``"z"``, ``"-z"``, ``"x"``, ``"-x"``.
     detected : dict
