@@ -124,7 +124,8 @@ def _texel(image, uvs):
     return image[y, x].astype(np.int16)
 
 
-def test_scene_meshes_are_concatenated_with_their_transforms(body, tmp_path):
+@pytest.mark.parametrize("suffix", [".glb", ".obj"])
+def test_scene_meshes_are_concatenated_with_their_transforms(body, tmp_path, suffix):
     vertices, faces, uvs, _, _ = body
     upper = faces[:, 0] >= len(vertices) // 2
     # Two parts, each with its own texture, as a scanner writing one mesh per material does,
@@ -146,8 +147,14 @@ def test_scene_meshes_are_concatenated_with_their_transforms(body, tmp_path):
     scene = trimesh.Scene()
     scene.add_geometry(parts[0], node_name="upper")
     scene.add_geometry(parts[1], node_name="lower", transform=shift)
-    scene.export(tmp_path / "two.glb")
-    scan = load_scan(tmp_path / "two.glb")
+    if suffix == ".glb":
+        scene.export(tmp_path / "two.glb")
+    else:  # one OBJ, a material (and its image) per part, the node transforms applied
+        text, files = trimesh.exchange.obj.export_obj(scene, include_texture=True, return_texture=True)
+        (tmp_path / "two.obj").write_text(text)
+        for name, data in files.items():
+            (tmp_path / name).write_bytes(data)
+    scan = load_scan(tmp_path / f"two{suffix}")
     assert scan.n_scan_faces == len(faces)
     assert scan.n_scan_verts == sum(len(p.vertices) for p in parts)
     moved = np.vstack([parts[0].vertices, parts[1].vertices + shift[:3, 3]])
