@@ -225,7 +225,8 @@ def run_case(name, folder, options, overlay, out: Path, truth, browser: bool, bl
     try:
         scan = pipeline.scan
     except BadInputError as exc:
-        row.update(verdict="refused", note=str(exc).split(": ", 1)[-1][:110])
+        note = str(exc).split(": ", 1)[-1]
+        row.update(verdict="refused", note=note if len(note) <= 150 else f"{note[:60]} … {note[-85:]}")
         return row
     row.update(units=f"{scan.units}/{scan.up}", height=scan.height)
     if scan.support is not None:
