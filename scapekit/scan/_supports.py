@@ -179,7 +179,7 @@ def floor_up(points: np.ndarray, faces: np.ndarray, cross: np.ndarray) -> str | 
         for end, near in (("low", coordinate < low + _SHEET_END * (high - low)),
                           ("high", coordinate > high - _SHEET_END * (high - low))):
             area = 0.5 * length[flat][near].sum()
-            if area < _SHEET_AREA * largest ** 2:
+            if area < _SHEET_AREA * largest * largest:  # float ** raises OverflowError on 1e200
                 continue
             corners = points[faces[flat][near].ravel()]
             span = np.ptp(np.delete(corners, axis, axis=1), axis=0).max()
