@@ -61,6 +61,7 @@ from scapekit.model import load_or_build_model
 from scapekit.scan import load_scan
 from scapekit.synthetic import make_synthetic_scan
 from scapekit.viz import MeshViewer, plot_bodies
+from scapekit.viz.render import view_basis
 
 # %% [markdown]
 # ## Parameters
@@ -104,8 +105,8 @@ print(f"truth: units {syn.units!r}, up {syn.up!r}, "
 
 # %% [markdown]
 # The loader stood the scan up (metres, Y up, soles on y = 0) but left its yaw alone: seen
-# from where the model's front (+Z) and side (−X) views look, it is turned by an angle
-# nobody told us.
+# from where the model's front (+Z) and side (+X, the body's left) views look, it is turned
+# by an angle nobody told us.
 
 # %%
 fig, (front, side) = plt.subplots(1, 2, figsize=(7, 4.5))
@@ -131,8 +132,8 @@ plt.show()
 # This is the one cell of the notebook that reaches into the library's internals
 # (`_shoulder_yaws`), to draw the four candidates before the fit picks one. To compare them
 # with the scan we turn everything back by the first yaw, so the shoulder line runs along
-# X: the front view shows the arms, the side view which way each candidate faces (right =
-# +Z).
+# X: the front view shows the arms, the side view which way each candidate faces (the view
+# looks at the body's left side, so a body facing +Z faces the viewer's left).
 
 # %%
 model = load_or_build_model(N_BODIES, progress=True)
@@ -372,11 +373,11 @@ far = mm > 5
 fig, axes = plt.subplots(1, 2, figsize=(8, 5))
 for ax, view in zip(axes, ("front", "side")):
     plot_bodies(ax, face_camera(fit.vertices), model.faces, view=view)
-    right_axis, up_axis = {"front": (0, 1), "side": (2, 1)}[view]
-    fitted = face_camera(fit.vertices)[:, right_axis]
+    screen_right = view_basis(view)[0]  # the view table plot_bodies draws with
+    fitted = face_camera(fit.vertices) @ screen_right
     shift = 0.5 * (fitted.max() + fitted.min())  # plot_bodies centres each body in its slot
     points = face_camera(scan.vertices[far])
-    dots = ax.scatter(points[:, right_axis] - shift, points[:, up_axis], c=mm[far], s=1,
+    dots = ax.scatter(points @ screen_right - shift, points[:, 1], c=mm[far], s=1,
                       cmap="magma", vmin=0, vmax=10, zorder=5)
     ax.set_title(f"{view}: {100 * far.mean():.1f}% of the scan > 5 mm from M'", fontsize=9)
 fig.colorbar(dots, ax=axes, shrink=0.6, label="scan to M' (mm)")

@@ -10,7 +10,7 @@ stop after any of them::
     p.reshaper.reshape({"height": 5.0})    # the regression is loaded (or built) on the way
 
 The command line (``fit``, ``rig``, ``reshape``, ``stimuli``, ``demo``),
-:func:`scapekit.demo.run_demo` and :func:`scapekit.figures.prepare_paper_stages` run their
+:func:`scapekit.demo.run_demo` and :func:`scapekit.paper.prepare_paper_stages` run their
 stages through it.
 
 **One failure policy.** ``throw`` means the same at every entry point (as optimistix's

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from scapekit.figures import PAPER_FIGURES, TEST_POSES, WEIGHT_METHODS, write_paper_figures
+from scapekit.paper import PAPER_FIGURES, TEST_POSES, WEIGHT_METHODS, write_paper_figures
 
 
 def _numbers(value):

@@ -108,8 +108,8 @@ def test_a_folder_command_that_fails_leaves_the_folder_as_it_was(model, tmp_path
     """``scapekit model -o DIR`` failing after its first files: what it added goes, what the
     user had there stays, and a folder it made is removed."""
     import scapekit.database
-    import scapekit.figures
     import scapekit.model
+    import scapekit.paper
 
     def pictures(model, sample, out):
         (Path(out) / "database.png").write_bytes(b"\x89PNG half")
@@ -117,7 +117,7 @@ def test_a_folder_command_that_fails_leaves_the_folder_as_it_was(model, tmp_path
 
     monkeypatch.setattr(scapekit.model, "load_or_build_model", lambda *a, **k: model)
     monkeypatch.setattr(scapekit.database, "synthesize_bodies", lambda *a, **k: None)
-    monkeypatch.setattr(scapekit.figures, "write_model_pictures", pictures)
+    monkeypatch.setattr(scapekit.paper, "write_model_pictures", pictures)
     monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
     out = tmp_path / "model-out"
     if existing:

@@ -153,7 +153,7 @@ def test_views_cameras_and_backgrounds():
     assert tuple(grey[0, 0]) == (128, 128, 128)
     joined = sheet([rgba, rgba], gap=4, background="transparent")
     assert joined.shape == (128, 260, 4)
-    # the older front/side helper still works (scapekit.figures uses it)
+    # the older front/side helper still works (scapekit.paper.draw uses it)
     assert render_views(V, F, height=100).shape[0] == 100
 
 

@@ -29,7 +29,7 @@ def cmd_model(args) -> int:
              f"({model.info['n_bodies']} bodies)")
     path = Path(model.save(out / "model.npz"))
     progress(f"wrote {path}")
-    from ..figures import write_model_pictures
+    from ..paper import write_model_pictures
 
     sample = synthesize_bodies(6, args.seed)  # the database's first bodies (same seed)
     for picture in write_model_pictures(model, sample, out):
@@ -52,7 +52,7 @@ def cmd_demo(args) -> int:
 
 def cmd_figures(args) -> int:
     """Regenerate the paper's Figures 3-9 as PNGs, with the measured numbers beside them."""
-    from ..figures import PAPER_FIGURES, write_paper_figures
+    from ..paper import PAPER_FIGURES, write_paper_figures
 
     _check_bodies(args.bodies)
     if args.scan_verts < 13_380:

@@ -33,15 +33,7 @@ from ..errors import BadInputError
 from ._viewer_scene import DEFAULT_MESH_COLOR
 from ._viewer_scene import SKELETON_COLOR as _SKELETON_COLOR
 
-__all__ = ["plot_bodies", "save_figure", "VIEWS"]
-
-#: Orthographic views: (screen-right, screen-up, toward-viewer) unit vectors.
-#: Each triple is right-handed (right x up = toward).
-VIEWS = {
-    "front": ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
-    "back": ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0)),
-    "side": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0)),
-}
+__all__ = ["plot_bodies", "save_figure"]
 
 _BODY_RGB = np.array(DEFAULT_MESH_COLOR)
 _AMBIENT = 0.25
@@ -132,10 +124,14 @@ def plot_bodies(
         Requires ``parents``.
     parents : array_like of int, shape (n_joints,), optional
         Parent of each joint, -1 for the root.
-    view : {"front", "side", "back"}
-        ``"front"`` projects onto X (horizontal) and Y (vertical), looking
-        down -Z; ``"side"`` onto Z and Y, looking from -X toward +X (the body
-        faces right); ``"back"`` onto -X and Y.
+    view : str
+        A view of :data:`scapekit.viz.render.VIEWS`, the one view table the
+        renderer, the stimuli and the paper's figures share (screen axes from
+        :func:`scapekit.viz.render.view_basis`): ``"front"`` projects onto X
+        (horizontal) and Y (vertical), looking down -Z; ``"left"`` (``"side"``)
+        looks at the body's left side, from +X (the body faces the viewer's
+        left); ``"right"`` at its right side, from -X (it faces right);
+        ``"back"`` onto -X and Y.
     titles : sequence of str, optional
         One label per body, written above it.
 
@@ -150,9 +146,11 @@ def plot_bodies(
     are centred horizontally in equal-width slots.  Back faces are culled, so
     open meshes show no interior through holes.
     """
-    if view not in VIEWS:
-        raise BadInputError(f"view should be one of {sorted(VIEWS)}, got {view!r}")
-    basis = np.asarray(VIEWS[view], dtype=np.float64)
+    from .render import VIEWS, view_basis
+
+    if not isinstance(view, str) or view not in VIEWS:
+        raise BadInputError(f"view should be one of {', '.join(VIEWS)}, got {view!r}")
+    basis = view_basis(view)
     bodies, faces, joints_list, parents, titles = _checked_bodies(
         list_of_vertex_arrays, faces, joints_list, parents, titles)
     layout = _Layout.of(bodies, basis, titled=titles is not None)
