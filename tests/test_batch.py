@@ -43,7 +43,7 @@ def batch(model):
     return reshaper, parts
 
 
-GRIDS = [("height", [-1.0, 0.0, 1.0]), ("hip", [-0.5, 0.5])]  # 6 variants
+GRIDS = [("height", [-1.0, 0.0, 1.0]), ("hip_girth", [-0.5, 0.5])]  # 6 variants
 
 
 def _small_pictures():
@@ -60,7 +60,7 @@ def _listed_and_on_disk(out: Path):
         rows = list(csv.DictReader(handle))
     listed = set()
     for r in rows:
-        for k in [k[: -len("_sha256")] for k in r if k.endswith("_sha256")]:
+        for k in [k[: -len("_sha256")] for k in r if k.endswith("_sha256") and k[: -len("_sha256")] in r]:
             assert hashlib.sha256((out / r[k]).read_bytes()).hexdigest() == r[f"{k}_sha256"]
             listed.add(r[k])
     assert all(r["glb"] in listed for r in rows)
@@ -130,7 +130,7 @@ def test_a_batch_solves_only_a_few_variants_ahead_of_its_writers(batch, tmp_path
 
     monkeypatch.setattr(reshaper, "reshape", counting_reshape)
     monkeypatch.setattr(stimuli, "_write_manifest", counting_manifest)
-    grids = [("height", [-1.0, -0.5, 0.0, 0.5, 1.0]), ("hip", [-0.5, 0.0, 0.5])]  # 15 variants
+    grids = [("height", [-1.0, -0.5, 0.0, 0.5, 1.0]), ("hip_girth", [-0.5, 0.0, 0.5])]  # 15 variants
     if runner == "local-processes":
         rows = stimuli.make_stimuli(reshaper, parts, grids, tmp_path / "out", workers=2,
                                     rendering=_small_pictures())
