@@ -122,3 +122,20 @@ def test_unreadable_formats_name_their_converter(tmp_path, name, head, converter
         load_scan(file)
     message = str(info.value)
     assert "\n" not in message and name in message and converter in message, message
+
+
+def test_support_found_beside_flat_and_repeated_triangles(template, tmp_path):
+    """The support search runs on the usable triangles; a file whose faces also hold flat and
+    repeated ones (so the two lists differ in length) must still give the support mesh
+    (found by the fuzzer: an IndexError where the usable-face mask indexed the file's faces)."""
+    body, faces = template.vertices, template.faces
+    sv, sf = _support("plinth", float(body[:, 1].min()))
+    extra = np.array([[0, 0, 1], faces[0], faces[1][::-1]])  # flat, repeated, repeated reversed
+    all_faces = np.vstack([extra, faces, sf + len(body)])
+    file = tmp_path / "plinth-extra.ply"
+    trimesh.Trimesh(np.vstack([body, sv]) * 100, all_faces, process=False).export(file)
+    scan = load_scan(file)
+    assert scan.support is not None and scan.support.kind == "plinth"
+    assert np.array_equal(scan.source_index, np.arange(len(body)))
+    assert scan.support.faces.max() < len(scan.support.vertices)
+    assert len(scan.support.faces) == len(sf)

@@ -195,7 +195,7 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     if outward < 0:
         warnings.append(f"{path}: the triangles are wound inside out (normals point into the body); "
                         "their normals were turned outward for fitting (the file is unchanged)")
-    support = None if found is None else _support(path, found, raw, uvs, colors, frame, warnings)
+    support = None if found is None else _support(path, found, raw, surface, uvs, colors, frame, warnings)
 
     if file_type == "obj":
         missing = _missing_obj_files(path)
@@ -236,10 +236,13 @@ class _Body:
         self.welded = _weld(self.points)
 
 
-def _support(path, found, raw: RawMesh, uvs, colors, frame, warnings) -> Support:
+def _support(path, found, raw: RawMesh, surface, uvs, colors, frame, warnings) -> Support:
     """The removed support as its own mesh in the model frame (with the rim it shares with the
-    feet, so a kept support shows whole), and the warning that says so."""
-    faces = raw.faces[found["faces"]]
+    feet, so a kept support shows whole), and the warning that says so.
+
+    ``found["faces"]`` masks ``surface`` (the usable triangles :func:`find_support` searched),
+    not the file's faces: the two differ where the file has flat or repeated triangles."""
+    faces = surface[found["faces"]]
     used, inverse = np.unique(faces.ravel(), return_inverse=True)
     top = float(frame.scale * found["top"] + frame.translation[1])
     n_removed = int(found["vertices"].sum())
