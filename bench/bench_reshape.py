@@ -1,25 +1,30 @@
-"""Reshaping benchmark (issue #5), on the synthetic scans and the real meshes.
+"""Reshaping benchmark (issues #5 and #15), on the synthetic scans and the real meshes.
 
     python bench/make_scans.py && python bench/fetch_real.py   # once
-    python bench/bench_reshape.py [--only rest-clean mild-1 ...] [--deltas -10 -5 5 10]
+    python bench/bench_reshape.py [--only rest-clean mild-1 ...] [--grid-timing]
 
-Per scan: fit, rig, set up a Reshaper (correspondence + factorisation timed), then
+Per scan: fit, rig, set up a Reshaper (ISO measurements; correspondence + factorisation timed),
+then — every "achieved" value measured **on the written GLB read back**, by the definitions
+(:meth:`scapekit.reshape.Reshaper.measure_file`: floor, crown and sections found afresh on the
+file's vertices, the holes closed by the model at the variant's β), not the solver's reading:
 
-* for every attribute and every change Δ: the achieved change on the *scan* (measured on the
-  reshaped scan through the landmarks carried onto it) minus the requested one, and the
-  largest drift of the five attributes that were to be held; changes the database does not
-  span are refused and shown as "—" (the depths — weight, chest — cannot shrink by 10 cm);
-* target mode: height = before + 7 cm and hip = before − 2 cm, error of each;
-* the slider path: median time of one update (vertices, joints, six measurements) and its
-  drift from the full solve of the same β, mm;
-* distortion: per scan vertex, its displacement vs the fitted model's displacement at its
-  closest point (mean / 95th percentile, mm, over the ±10 cm height change), and the largest
-  scan displacement where the model moved less than 1 mm (outside the edited region, for an
-  arm-length change);
-* identity: the written GLB read back has the scan's vertex count, faces and UVs unchanged.
+* stature: the scan's stature (floor to crown, the fit closing its holes and cropped soles)
+  against the truth's vertical extent from the floor to the crown (synthetic cases);
+* targets: stature = before + 5 cm, waist girth = before − 2 cm and BMI = before + 1.5, at once;
+* changes, one request each: stature ±5 cm, mass ±4 kg, BMI +10 % / −10 %, waist ±3 cm,
+  hip +3 cm, chest +2 cm, thigh +2 cm, inseam −3 cm, arm length +2 cm, shoulder breadth +1.5 cm,
+  neck +1 cm, upper arm +1 cm, and waist +3 cm with mass held (``mass=+0``); the error of what
+  was asked and the largest drift of what was held (cm / kg);
+* the slider: median time of one update (vertices, joints, the ISO readout of all twelve
+  measurements) and its drift from the full solve of the same β, mm;
+* identity: the written GLB has the scan's vertex count, faces and UVs unchanged.
 
-Targets (issue #5): |achieved − requested| ≤ 1 cm; target mode within 1 cm; slider ≤ 16 ms on
-a 100K-vertex scan; setup ≤ 3 s.
+``--grid-timing`` also times a 30-variant BMI grid (``bmi=-14.5%:+14.5%:1%``: GLB + front and
+left 1024² PNG + manifest each) of the first case, with the load average beside it.
+
+Targets (issue #15): stature within 0.3 cm of the truth on standing scans; targets achieved
+within 0.5 cm (lengths, girths), 0.5 kg and 0.2 BMI on the written GLB; held dimensions drift
+≤ 0.5 cm / 0.5 kg; slider ≤ 16 ms on a 100K-vertex scan; the 30-variant grid ≤ 60 s on 2 cores.
 
 A missing input (manifest, case file, real mesh, ``--only`` name) is a printed error, a case
 that raises is an ERROR row with the exception's type, and either makes the exit code 1
@@ -31,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import time
@@ -41,27 +47,53 @@ from _inputs import REAL, SCANS, Inputs, error_row
 
 HERE = Path(__file__).resolve().parent
 
+#: one request each: (label, changes, targets)
+CHANGES = (("stature+5", {"stature": 5.0}), ("stature-5", {"stature": -5.0}), ("mass+4", {"mass": 4.0}),
+           ("mass-4", {"mass": -4.0}), ("bmi+10%", {"bmi": "+10%"}), ("bmi-10%", {"bmi": "-10%"}),
+           ("waist+3", {"waist_girth": 3.0}), ("waist-3", {"waist_girth": -3.0}), ("hip+3", {"hip_girth": 3.0}),
+           ("chest+2", {"chest_girth": 2.0}), ("thigh+2", {"thigh_girth": 2.0}), ("inseam-3", {"inseam": -3.0}),
+           ("arm+2", {"arm_length": 2.0}), ("shoulder+1.5", {"shoulder_breadth": 1.5}), ("neck+1", {"neck_girth": 1.0}),
+           ("upper_arm+1", {"upper_arm_girth": 1.0}), ("waist+3,mass held", {"waist_girth": 3.0, "mass": 0.0}))
+TOLERANCE = {"cm": 0.5, "kg": 0.5, "kg/m²": 0.2}
 
-def _glb_identity(scan, parts, vertices, joints):
-    import trimesh
 
+def _truth_stature(case, scans: Path):
+    from scapekit.synthetic import load_truth
+
+    truth = load_truth(scans / case["truth"])
+    return 100.0 * float(np.ptp(truth["true_vertices_model_frame"][:, 1]))
+
+
+def _written(R, parts, result, folder, name):
     from scapekit.export._avatar import write_avatar
 
-    with tempfile.TemporaryDirectory() as tmp:
-        path = write_avatar(Path(tmp) / "v.glb", parts, vertices, joints)
-        mesh = trimesh.load(path, force="mesh", process=False)
-    same_faces = mesh.faces.shape == scan.faces.shape and bool(np.array_equal(mesh.faces, scan.faces))
-    uv = getattr(mesh.visual, "uv", None)
-    uv_err = None if scan.uvs is None or uv is None else float(np.abs(uv - scan.uvs).max())
-    return {"verts_equal": len(mesh.vertices) == scan.n_scan_verts, "faces_equal": same_faces, "uv_max_diff": uv_err}
+    path = write_avatar(Path(folder) / f"{name}.glb", parts, result.vertices, result.joints)
+    return path, R.measure_file(path, result.betas, shift=parts.shift)
 
 
-def bench_case(name, scan, model, regression, deltas):
+def _grade(result, got):
+    """(largest |achieved − asked| in units of the tolerance, worst named line, held drift cm, kg)."""
+    from scapekit.reshape import unit_of
+
+    worst, line = 0.0, ""
+    for k in result.named:
+        err = got[k] - (result.requested[k])
+        score = abs(err) / TOLERANCE[unit_of(k)]
+        if score >= worst:
+            worst, line = score, f"{k} {err:+.2f} {unit_of(k)}"
+    held_cm = max((abs(got[k] - result.before[k]) for k in result.held if unit_of(k) == "cm"), default=0.0)
+    held_kg = max((abs(got[k] - result.before[k]) for k in result.held if unit_of(k) == "kg"), default=0.0)
+    return worst, line, held_cm, held_kg
+
+
+def bench_case(name, scan, model, regression, truth_stature=None):
+    import trimesh
+
     from scapekit.errors import BadInputError
     from scapekit.export._avatar import AvatarParts
     from scapekit.fit import fit_scan
-    from scapekit.reshape import ATTRIBUTES, Reshaper
-    from scapekit.rig import interpolation_matrix, rig_scan
+    from scapekit.reshape import Reshaper, unit_of
+    from scapekit.rig import rig_scan
 
     tic = time.perf_counter()
     fit = fit_scan(scan, model)
@@ -70,56 +102,79 @@ def bench_case(name, scan, model, regression, deltas):
     tic = time.perf_counter()
     R = Reshaper(scan, fit, model, regression, rig, throw=False)
     setup_s = time.perf_counter() - tic
+    parts = AvatarParts.from_rig(scan, rig, animate=False)
+    before = dict(zip(R.names, map(float, R.before)))
     row = {"case": name, "verts": scan.n_scan_verts, "fit_mm": fit.stats["mean_mm"], "fit_passed": fit.passed,
            "setup_s": setup_s, "correspondence_s": R.transfer.report["correspondence_s"],
-           "factor_s": R.transfer.report["factor_s"], "fit_rig_s": fit_rig_s, "changes": {}}
-    for a in ATTRIBUTES:
-        for d in deltas:
+           "factor_s": R.transfer.report["factor_s"], "fit_rig_s": fit_rig_s, "before": before,
+           "notes": R.notes, "changes": {}}
+    if truth_stature is not None:
+        row["stature_truth_cm"] = truth_stature
+        row["stature_error_cm"] = before["stature"] - truth_stature
+    with tempfile.TemporaryDirectory() as tmp:
+        goal = {"stature": before["stature"] + 5.0, "waist_girth": before["waist_girth"] - 2.0}
+        if "bmi" in before:
+            goal["bmi"] = round(before["bmi"] + 1.5, 2)
+        try:
+            t = R.reshape(targets=goal)
+            _, got = _written(R, parts, t, tmp, "targets")
+            worst, line, held_cm, held_kg = _grade(t, got)
+            row["targets"] = {"score": worst, "worst": line, "held_cm": held_cm, "held_kg": held_kg,
+                              "errors": {k: got[k] - t.requested[k] for k in t.named}}
+        except BadInputError as exc:
+            row["targets"] = {"refused": str(exc)}
+        for label, change in CHANGES:
             try:
-                r = R.reshape({a: d})
-            except BadInputError as exc:  # outside what the database spans: refused, reported
-                row["changes"][f"{a}{d:+g}"] = {"refused": str(exc)}
+                r = R.reshape(change)
+            except BadInputError as exc:
+                row["changes"][label] = {"refused": str(exc)}
                 continue
-            got = r.achieved[a] - r.before[a]
-            held = max(abs(r.achieved[b] - r.before[b]) for b in ATTRIBUTES if b != a)
-            row["changes"][f"{a}{d:+g}"] = {"error_cm": got - d, "held_drift_cm": held,
-                                           "iterations": r.report["iterations"], "seconds": r.report["seconds"]}
-    t = R.reshape(targets={"height": R.before[0] + 7.0, "hip": R.before[3] - 2.0})
-    row["target_error_cm"] = max(abs(t.achieved[k] - t.requested[k]) for k in ("height", "hip"))
+            path, got = _written(R, parts, r, tmp, "change")
+            worst, line, held_cm, held_kg = _grade(r, got)
+            row["changes"][label] = {"score": worst, "worst": line, "held_cm": held_cm, "held_kg": held_kg,
+                                     "iterations": r.report["iterations"], "seconds": r.report["seconds"],
+                                     "solver_vs_file": max(abs(r.achieved[k] - got[k]) / TOLERANCE[unit_of(k)]
+                                                           for k in r.requested)}
+        mesh = trimesh.load(path, force="mesh", process=False)
+        row["verts_equal"] = len(mesh.vertices) == scan.n_scan_verts
+        row["faces_equal"] = mesh.faces.shape == scan.faces.shape and bool(np.array_equal(mesh.faces, scan.faces))
+        uv = getattr(mesh.visual, "uv", None)
+        row["uv_max_diff"] = None if scan.uvs is None or uv is None else float(np.abs(uv - scan.uvs).max())
 
-    d = np.array([5.0, 1.0, -1.0, 2.0, 3.0, -2.0])
-    X, _ = R.preview(d)
-    full = R.transfer.apply(R.body(fit.betas + R.directions @ d)[0])
+    # the slider: preview + joints + the ISO readout
+    delta = {"stature": 3.0, "waist_girth": 2.0, "inseam": -1.0}
+    X, _ = R.preview(delta)
+    u = np.array([delta.get(k, 0.0) for k in R.controls]) @ R._sliders
+    full = R.transfer.apply(R.body(fit.betas + R.directions @ u)[0])
     row["slider_drift_mm"] = 1000 * float(np.abs(X - full).max())
-    times = []
     rng = np.random.default_rng(0)
-    for _ in range(60):
-        t0 = time.perf_counter()
-        Xs, js = R.preview(rng.uniform(-5, 5, 6))
+    times, cpu = [], []
+    for _ in range(40):
+        t0, c0 = time.perf_counter(), time.process_time()
+        Xs, js = R.preview(rng.uniform(-2, 2, len(R.controls)))
         R.measure(Xs)
         times.append(time.perf_counter() - t0)
-    row["slider_ms"] = 1000 * float(np.median(times[10:]))
+        cpu.append(time.process_time() - c0)
+    row["slider_ms"] = 1000 * float(np.median(times[5:]))
+    row["slider_cpu_ms"] = 1000 * float(np.median(cpu[5:]))
+    row["load"] = os.getloadavg()[0]
+    return row, (scan, fit, rig, R, parts)
 
-    # distortion: scan displacement vs the model's displacement at each scan vertex's closest point
-    P, _ = interpolation_matrix(scan.vertices, fit.vertices, model.faces)
-    dists = []
-    for a, dv in (("height", 10.0), ("height", -10.0)):
-        r = R.reshape({a: dv})
-        dM = R.body(r.betas)[0] - fit.vertices
-        dm = np.asarray(P @ dM)
-        dm -= dm[R.transfer.soles].mean(axis=0)
-        dists.append(np.linalg.norm((r.vertices - R.vertices0) - dm, axis=1))
-    dist = np.concatenate(dists)
-    row["distortion_mean_mm"], row["distortion_p95_mm"] = 1000 * float(dist.mean()), 1000 * float(np.percentile(dist, 95))
-    r = R.reshape({"arm_length": 5.0})
-    dM = R.body(r.betas)[0] - fit.vertices
-    dm = np.asarray(P @ dM)
-    dm -= dm[R.transfer.soles].mean(axis=0)
-    still = np.linalg.norm(dm, axis=1) < 1e-3
-    row["outside_edit_max_mm"] = 1000 * float(np.linalg.norm(r.vertices - R.vertices0, axis=1)[still].max()) if still.any() else None
-    row["outside_edit_share"] = float(still.mean())
-    row.update(_glb_identity(scan, AvatarParts.from_rig(scan, rig, animate=False), r.vertices, r.joints))
-    return row
+
+def grid_timing(stages, out: Path) -> dict:
+    """A 30-variant BMI grid of the case: GLB + front/left 1024² PNG + manifest, timed."""
+    from scapekit.reshape.stimuli import make_stimuli, parse_grid
+
+    _, _, _, R, parts = stages
+    grid = parse_grid("bmi=-14.5%:+14.5%:1%")
+    assert len(grid.values) == 30
+    load0 = os.getloadavg()[0]
+    tic = time.perf_counter()
+    rows = make_stimuli(R, parts, [grid], out, workers=2)
+    wall = time.perf_counter() - tic
+    misses = [abs(float(r["achieved_bmi_kg_m2"]) - float(r["requested_bmi_kg_m2"])) for r in rows]
+    return {"variants": len(rows), "wall_s": wall, "load_before": load0, "load_after": os.getloadavg()[0],
+            "max_bmi_error": max(misses)}
 
 
 def main(argv=None) -> int:
@@ -127,12 +182,12 @@ def main(argv=None) -> int:
     parser.add_argument("--scans", type=Path, default=SCANS)
     parser.add_argument("--real", type=Path, default=REAL)
     parser.add_argument("--only", nargs="*")
-    parser.add_argument("--deltas", nargs="*", type=float, default=[-10.0, -5.0, 5.0, 10.0])
+    parser.add_argument("--grid-timing", action="store_true", help="also time a 30-variant BMI grid")
     parser.add_argument("--json", type=Path, default=HERE / "results" / "reshape.json")
     args = parser.parse_args(argv)
     inputs = Inputs(args.only)
-    synthetic = [(c["name"], args.scans / c["file"], {}) for c in inputs.synthetic(args.scans)]
-    real = inputs.real(args.real)
+    synthetic = [(c["name"], args.scans / c["file"], {}, c) for c in inputs.synthetic(args.scans)]
+    real = [(n, p, o, None) for n, p, o in inputs.real(args.real)]
     cases = synthetic + real
     inputs.check_only()
     if not cases:
@@ -140,58 +195,88 @@ def main(argv=None) -> int:
 
     from scapekit.errors import ScapekitError
     from scapekit.model import load_or_build_model
-    from scapekit.reshape import ATTRIBUTES, load_or_build_regression
+    from scapekit.reshape import load_or_build_regression
     from scapekit.scan import load_scan
 
     model = load_or_build_model()
     regression = load_or_build_regression(model)
     print(regression.summary(), flush=True)
-    rows = []
-    for name, path, kwargs in cases:
+    rows, first = [], None
+    for name, path, kwargs, case in cases:
         try:
-            rows.append(bench_case(name, load_scan(path, **kwargs), model, regression, args.deltas))
+            truth = _truth_stature(case, args.scans) if case is not None else None
+            row, stages = bench_case(name, load_scan(path, **kwargs), model, regression, truth)
+            rows.append(row)
+            first = first or stages
         except ScapekitError as exc:
-            if (name, path, kwargs) in real:  # a real mesh the loader or a stage refused: a result
+            if case is None:  # a real mesh the loader or a stage refused: a result
                 rows.append({"case": name, "refused": f"{type(exc).__name__}: {exc}"})
             else:  # the synthetic scans are made to be reshaped
                 rows.append(error_row(name, exc))
         except Exception as exc:  # anything else is a failure of scapekit, not a refusal
             rows.append(error_row(name, exc))
-        print(json.dumps({k: v for k, v in rows[-1].items() if k != "changes"}), flush=True)
+        print(json.dumps({k: v for k, v in rows[-1].items() if k not in ("changes", "before")}, default=str),
+              flush=True)
+    grid = None
+    if args.grid_timing and first is not None:
+        with tempfile.TemporaryDirectory() as tmp:
+            grid = grid_timing(first, Path(tmp) / "grid")
+        print(json.dumps({"grid": grid}), flush=True)
 
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(rows, indent=2))
+    args.json.write_text(json.dumps({"rows": rows, "grid": grid}, indent=2, default=str))
     ok = [r for r in rows if "error" not in r and "refused" not in r]
-    keys = [f"{a}{d:+g}" for a in ATTRIBUTES for d in args.deltas]
-    print("\nRequested vs achieved change on the scan, |error| cm (held attributes' largest drift), per case")
-    print("| case | " + " | ".join(keys) + " |")
-    print("|---" * (len(keys) + 1) + "|")
+    labels = [label for label, _ in CHANGES]
+    print("\nStature on the scan (floor to crown; the fit closes holes and cropped soles) vs the truth's "
+          "vertical extent, cm; targets (stature +5, waist −2, BMI +1.5 at once) and changes as measured on "
+          "the written GLB: worst error of what was asked, as a share of its tolerance (0.5 cm, 0.5 kg, "
+          "0.2 BMI; ≤ 1 passes), and the largest drift of what was held, cm / kg")
+    print("| case | verts | fit mm | stature truth | stature err | targets: worst (share) | held cm/kg | "
+          "changes: worst (share) | held cm/kg | slider ms (cpu) | topology/UV |")
+    print("|---" * 11 + "|")
     for r in ok:
-        cells = []
-        for k in keys:
-            c = r["changes"][k]
-            cells.append("—" if "refused" in c else f"{abs(c['error_cm']):.2f} ({c['held_drift_cm']:.2f})")
-        print(f"| {r['case']} | " + " | ".join(cells) + " |")
-    print("\n| case | verts | fit mm | setup s (corr + factor) | slider ms | slider drift mm | target err cm | "
-          "distortion mean/p95 mm | outside-edit max mm | topology/UV |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for r in ok:
-        outside = "—" if r["outside_edit_max_mm"] is None else f"{r['outside_edit_max_mm']:.2f}"
+        st = ("—" if "stature_error_cm" not in r else f"{r['stature_truth_cm']:.2f}")
+        se = ("—" if "stature_error_cm" not in r else f"{r['stature_error_cm']:+.2f}")
+        t = r["targets"]
+        tcell = "refused" if "refused" in t else f"{t['worst']} ({t['score']:.2f})"
+        theld = "—" if "refused" in t else f"{t['held_cm']:.2f} / {t['held_kg']:.2f}"
+        done = [c for c in r["changes"].values() if "refused" not in c]
+        worst = max(done, key=lambda c: c["score"]) if done else None
+        ccell = "—" if worst is None else f"{worst['worst']} ({worst['score']:.2f})"
+        cheld = "—" if not done else (f"{max(c['held_cm'] for c in done):.2f} / "
+                                      f"{max(c['held_kg'] for c in done):.2f}")
         identity = "same" if r["verts_equal"] and r["faces_equal"] else "CHANGED"
         if r["uv_max_diff"] is not None:
-            identity += f", uv max diff {r['uv_max_diff']:.1e}"
-        print(f"| {r['case']} | {r['verts']} | {r['fit_mm']:.2f} | {r['setup_s']:.2f} ({r['correspondence_s']:.2f} + "
-              f"{r['factor_s']:.2f}) | {r['slider_ms']:.2f} | {r['slider_drift_mm']:.4f} | {r['target_error_cm']:.3f} | "
-              f"{r['distortion_mean_mm']:.2f}/{r['distortion_p95_mm']:.2f} | {outside} | {identity} |")
-    errs = [abs(c["error_cm"]) for r in ok for c in r["changes"].values() if "refused" not in c]
-    held = [c["held_drift_cm"] for r in ok for c in r["changes"].values() if "refused" not in c]
-    refused = sum("refused" in c for r in ok for c in r["changes"].values())
-    if errs:
-        print(f"\noverall: {len(errs)} changes, max |error| {max(errs):.3f} cm, mean {np.mean(errs):.3f} cm; "
-              f"held drift max {max(held):.3f} cm; {refused} refused as outside the database; "
-              f"target max error {max(r['target_error_cm'] for r in ok):.3f} cm; "
-              f"slider median {np.median([r['slider_ms'] for r in ok]):.2f} ms; "
-              f"setup max {max(r['setup_s'] for r in ok):.2f} s")
+            identity += f", uv {r['uv_max_diff']:.1e}"
+        print(f"| {r['case']} | {r['verts']} | {r['fit_mm']:.2f} | {st} | {se} | {tcell} | {theld} | {ccell} | "
+              f"{cheld} | {r['slider_ms']:.1f} ({r['slider_cpu_ms']:.1f}) | {identity} |")
+    print("\nPer change, worst share of tolerance over the cases (— refused on some case)")
+    print("| change | worst share | held cm max | held kg max | refused on |")
+    print("|---|---|---|---|---|")
+    for label in labels:
+        cells = [r["changes"][label] for r in ok]
+        done = [c for c in cells if "refused" not in c]
+        refused = [r["case"] for r, c in zip(ok, cells) if "refused" in c]
+        if done:
+            print(f"| {label} | {max(c['score'] for c in done):.2f} | {max(c['held_cm'] for c in done):.2f} | "
+                  f"{max(c['held_kg'] for c in done):.2f} | {', '.join(refused) or '—'} |")
+        else:
+            print(f"| {label} | — | — | — | {', '.join(refused)} |")
+    standing = [abs(r["stature_error_cm"]) for r in ok if "stature_error_cm" in r]
+    scores = [c["score"] for r in ok for c in r["changes"].values() if "refused" not in c]
+    scores += [r["targets"]["score"] for r in ok if "refused" not in r["targets"]]
+    held_cm = [c["held_cm"] for r in ok for c in r["changes"].values() if "refused" not in c]
+    held_kg = [c["held_kg"] for r in ok for c in r["changes"].values() if "refused" not in c]
+    if scores:
+        print(f"\noverall: stature |error| max {max(standing, default=float('nan')):.2f} cm over {len(standing)} "
+              f"synthetic scans; {len(scores)} requests, worst share of tolerance {max(scores):.2f} (≤ 1 passes); "
+              f"held drift max {max(held_cm):.2f} cm / {max(held_kg):.2f} kg; "
+              f"slider median {np.median([r['slider_ms'] for r in ok]):.1f} ms wall, "
+              f"{np.median([r['slider_cpu_ms'] for r in ok]):.1f} ms CPU at load "
+              f"{np.median([r['load'] for r in ok]):.1f}; setup max {max(r['setup_s'] for r in ok):.1f} s")
+    if grid:
+        print(f"30-variant BMI grid (GLB + 2 PNG + manifest): {grid['wall_s']:.1f} s wall at load "
+              f"{grid['load_before']:.1f} → {grid['load_after']:.1f}; BMI error max {grid['max_bmi_error']:.3f}")
     for r in rows:
         if "refused" in r:
             print(f"{r['case']}: refused ({r['refused']})")

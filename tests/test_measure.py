@@ -1,4 +1,5 @@
-"""Body measurements (§5.1 attributes, girths, volume) on template landmarks."""
+"""Landmarks and the paper's six attributes (§5.1) on template landmarks; the ISO measurement
+set is tests/test_measurements.py's."""
 
 import doctest
 import sys
@@ -8,22 +9,18 @@ import pytest
 import scipy.sparse as sp
 
 from scapekit.errors import BadInputError
-from scapekit.reshape import (ATTRIBUTES, MEASUREMENTS, Landmarks, attribute_jacobian,
-                              landmarks_on_scan, measure, measure_attributes,
-                              template_landmarks)
+from scapekit.reshape import (ISO_MEASUREMENTS, PAPER_ATTRIBUTES, Landmarks, attribute_jacobian,
+                              landmarks_on_scan, measure, measure_attributes, template_landmarks)
 
-# Plausible ranges for an adult of the template's height (1.666 m), in cm (litres for
-# volume): anthropometric surveys put these well inside them.
+ATTRIBUTES = PAPER_ATTRIBUTES
+
+# Plausible ranges for an adult of the template's height (1.666 m), in cm.
 HUMAN_RANGES = {
     "weight": (14, 35),  # abdominal depth at the navel
     "chest": (16, 32),  # chest depth at the nipples
     "hip": (28, 45),  # bitrochanteric breadth
     "leg_length": (75, 100),  # hip joint to sole, ~0.52 of height
     "arm_length": (45, 70),  # acromion to palm
-    "chest_circumference": (70, 130),
-    "waist_circumference": (55, 120),
-    "hip_circumference": (80, 130),
-    "volume": (40, 90),  # a 50-80 kg body at ~1 kg/L
 }
 
 
@@ -34,12 +31,18 @@ def landmarks(template):
 
 @pytest.fixture(scope="module")
 def template_measures(template, landmarks):
+    return dict(zip(ATTRIBUTES, measure_attributes(template.vertices, landmarks)[0]))
+
+
+@pytest.fixture(scope="module")
+def template_iso(template, landmarks):
     return measure(template.vertices, landmarks, template.faces)
 
 
-def test_doctests():
-    module = sys.modules["scapekit.reshape.measure"]
-    assert doctest.testmod(module, raise_on_error=True).attempted >= 2
+@pytest.mark.parametrize("name", ["landmarks", "attributes", "girths", "measurements"])
+def test_doctests(name):
+    module = sys.modules[f"scapekit.reshape.{name}"]
+    assert doctest.testmod(module, raise_on_error=True).attempted >= 1
 
 
 def test_landmarks_are_cached_affine_combinations(template, landmarks):
@@ -80,51 +83,34 @@ def test_joint_landmarks_reproduce_rig_joints(template, landmarks, database):
 
 def test_template_measures_plausibly(template_measures):
     m = template_measures
-    assert list(m) == list(MEASUREMENTS)
     assert abs(m["height"] - 166.6) < 0.5
     for name, (low, high) in HUMAN_RANGES.items():
         assert low < m[name] < high, (name, m[name])
-    # Proportions: legs about half of height, girths ordered waist < hip.
     assert 0.45 < m["leg_length"] / m["height"] < 0.6
-    assert m["waist_circumference"] < m["hip_circumference"]
-
-
-def test_volume_matches_trimesh(template, template_measures):
-    import trimesh
-
-    mesh = trimesh.Trimesh(template.vertices, template.faces, process=False)
-    assert mesh.is_watertight
-    assert template_measures["volume"] == pytest.approx(mesh.volume * 1000.0, rel=1e-9)
-
-
-def test_without_faces_only_the_attributes(template, landmarks):
-    assert tuple(measure(template.vertices, landmarks)) == ATTRIBUTES
 
 
 def test_scaling_and_translation(template, landmarks, template_measures):
     s, shift = 1.17, np.array([0.3, -2.0, 5.0])
-    scaled = measure(s * template.vertices + shift, landmarks, template.faces)
-    for name in MEASUREMENTS:
-        power = 3 if name == "volume" else 1
-        assert scaled[name] == pytest.approx(s**power * template_measures[name], rel=1e-9), name
+    scaled = measure_attributes(s * template.vertices + shift, landmarks)[0]
+    np.testing.assert_allclose(scaled, s * np.array([template_measures[a] for a in ATTRIBUTES]), rtol=1e-9)
 
 
-def test_up_axis(template, landmarks, template_measures):
-    """A body lying with its head along +Z measures the same with up=2."""
+def test_up_axis(template, landmarks, template_measures, template_iso):
+    """A body lying with its head along +Z measures the same with up=2 (up=(0, 0, 1))."""
     rotate = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # y -> z
     lying = template.vertices @ rotate.T
-    assert np.allclose(lying[:, 2], template.vertices[:, 1])
-    m = measure(lying, landmarks, template.faces, up=2)
-    for name in MEASUREMENTS:
-        assert m[name] == pytest.approx(template_measures[name], rel=1e-9), name
+    np.testing.assert_allclose(measure_attributes(lying, landmarks, up=2)[0],
+                               [template_measures[a] for a in ATTRIBUTES], rtol=1e-9)
+    m = measure(lying, landmarks, template.faces, up=(0.0, 0.0, 1.0))
+    for name in ISO_MEASUREMENTS:
+        assert m[name] == pytest.approx(template_iso[name], rel=1e-6, abs=1e-6), name
 
 
 def test_batch_matches_single(template, landmarks, database):
     batch = measure_attributes(database.vertices[:5], landmarks)
     assert batch.shape == (5, len(ATTRIBUTES))
     for row, v in zip(batch, database.vertices[:5]):
-        single = measure(v, landmarks)
-        np.testing.assert_allclose(row, [single[a] for a in ATTRIBUTES], rtol=1e-12)
+        np.testing.assert_allclose(row, measure_attributes(v[None], landmarks)[0], rtol=1e-12)
     assert measure_attributes(template.vertices, landmarks).shape == (1, len(ATTRIBUTES))
 
 
@@ -166,58 +152,55 @@ def test_database_measures_correlate(database, landmarks, template):
     assert np.corrcoef(A[:, 4], truth)[0, 1] > 0.99
     assert np.corrcoef(A[:, 4], A[:, 0])[0, 1] > 0.9
     assert np.corrcoef(A[:, 5], A[:, 0])[0, 1] > 0.8
-    # Girths go with the matching depths and widths, volume with height × waist².
-    m = [measure(v, landmarks, template.faces) for v in database.vertices]
-    col = {k: np.array([x[k] for x in m]) for k in MEASUREMENTS}
-    assert np.corrcoef(col["weight"], col["waist_circumference"])[0, 1] > 0.8
-    assert np.corrcoef(col["chest"], col["chest_circumference"])[0, 1] > 0.8
-    assert np.corrcoef(col["hip"], col["hip_circumference"])[0, 1] > 0.8
-    assert np.corrcoef(col["volume"], col["height"] * col["waist_circumference"] ** 2)[0, 1] > 0.9
+    # The tape girths go with the matching depths and widths, mass with stature × waist².
+    iso = [measure(v, landmarks, template.faces) for v in database.vertices]
+    col = {k: np.array([x[k] for x in iso]) for k in ISO_MEASUREMENTS}
+    assert np.abs(col["stature"] - true_height).max() < 0.3
+    assert np.corrcoef(A[:, 1], col["waist_girth"])[0, 1] > 0.7      # the navel sits below the waist
+    assert np.corrcoef(A[:, 2], col["chest_girth"])[0, 1] > 0.8
+    assert np.corrcoef(A[:, 3], col["hip_girth"])[0, 1] > 0.8
+    assert np.corrcoef(col["mass"], col["stature"] * col["waist_girth"] ** 2)[0, 1] > 0.9
 
 
-def test_girths_exclude_the_arms(template, landmarks, template_measures):
-    """Moving the arms' vertices far sideways leaves every girth unchanged."""
-    rig = template.skeleton("game_engine")
-    names = np.array(rig.bone_names)[np.asarray(rig.weights.argmax(axis=1)).ravel()]
-    hands = np.array([n.startswith(("hand", "lowerarm")) for n in names])
-    V = template.vertices.copy()
-    V[hands, 0] += np.sign(V[hands, 0]) * 0.3
-    m = measure(V, landmarks, template.faces)
-    for name in ("chest_circumference", "waist_circumference", "hip_circumference"):
-        assert m[name] == pytest.approx(template_measures[name], rel=1e-12)
-
-
-def test_landmarks_on_scan_of_template_itself(template, landmarks, template_measures):
+def test_landmarks_on_scan_of_template_itself(template, landmarks, template_iso):
     on_scan = landmarks_on_scan(landmarks, template.vertices, template.vertices, template.faces)
     assert on_scan.names == landmarks.names
     m = measure(template.vertices, on_scan, template.faces)
-    for name in MEASUREMENTS:
-        assert m[name] == pytest.approx(template_measures[name], abs=1e-6), name
+    for name in ISO_MEASUREMENTS:
+        assert m[name] == pytest.approx(template_iso[name], abs=1e-6), name
 
 
-def test_landmarks_on_shuffled_scan(template, landmarks, template_measures, rng):
-    """A scan is any vertex order: a permuted template measures the same."""
+def test_landmarks_on_shuffled_scan(template, landmarks, template_iso, rng):
+    """A scan is any vertex order: a permuted template (landmarks and parts carried) measures the same."""
+    from scapekit.reshape import template_face_parts
+
     perm = rng.permutation(template.n_verts)
     V, F = template.vertices[perm], np.argsort(perm)[template.faces]
-    m = measure(V, landmarks_on_scan(landmarks, template.vertices, V, F), F)
-    for name in MEASUREMENTS:
-        assert m[name] == pytest.approx(template_measures[name], abs=1e-6), name
+    m = measure(V, landmarks_on_scan(landmarks, template.vertices, V, F), F, parts=template_face_parts())
+    for name in ISO_MEASUREMENTS:
+        assert m[name] == pytest.approx(template_iso[name], abs=1e-6), name
 
 
 @pytest.mark.parametrize("scheme", ["midpoint", "loop"])
-def test_landmarks_on_subdivided_scan(template, landmarks, template_measures, scheme):
+def test_landmarks_on_subdivided_scan(template, landmarks, template_measures, template_iso, scheme):
     import trimesh
+
+    from scapekit.reshape import face_parts_on_scan, template_face_parts, triangle_correspondence
 
     subdivide = {"midpoint": trimesh.remesh.subdivide,
                  "loop": trimesh.remesh.subdivide_loop}[scheme]
     V, F = subdivide(template.vertices, template.faces)
     assert len(V) > 3 * template.n_verts
-    m = measure(V, landmarks_on_scan(landmarks, template.vertices, V, F), F)
-    for name in ATTRIBUTES:
-        assert m[name] == pytest.approx(template_measures[name], abs=0.3), name
-    for name in ("chest_circumference", "waist_circumference", "hip_circumference"):
-        assert m[name] == pytest.approx(template_measures[name], abs=1.0), name
-    assert m["volume"] == pytest.approx(template_measures["volume"], rel=0.01)
+    on_scan = landmarks_on_scan(landmarks, template.vertices, V, F)
+    a = measure_attributes(V, on_scan)[0]
+    for i, name in enumerate(ATTRIBUTES):
+        assert a[i] == pytest.approx(template_measures[name], abs=0.3), name
+    parts = face_parts_on_scan(template_face_parts(),
+                               triangle_correspondence(V, F, template.vertices, template.faces))
+    m = measure(V, on_scan, F, parts=parts)
+    for name in ISO_MEASUREMENTS:
+        tolerance = {"mass": 0.01 * template_iso["mass"], "bmi": 0.01 * template_iso["bmi"]}.get(name, 1.0)
+        assert m[name] == pytest.approx(template_iso[name], abs=tolerance), name
 
 
 def test_transfer_composes(template, landmarks):
@@ -229,14 +212,11 @@ def test_transfer_composes(template, landmarks):
 
 
 @pytest.mark.parametrize("call, match", [
-    (lambda V, F, lm: measure(V[:, :2], lm), r"\(13380, 3\)"),
-    (lambda V, F, lm: measure(V[:-1], lm), "13380 rows"),
-    (lambda V, F, lm: measure(V, lm, F[:, :2]), r"\(n_faces, 3\) int"),
-    (lambda V, F, lm: measure(V, lm, F + 1), "outside"),
-    (lambda V, F, lm: measure(V, lm, up=3), "up should be"),
-    (lambda V, F, lm: measure(np.full_like(V, np.nan), lm), "non-finite"),
+    (lambda V, F, lm: measure_attributes(V[:, :2], lm), "vertices_batch"),
     (lambda V, F, lm: measure_attributes(V[None, :-1], lm), "vertices_batch"),
+    (lambda V, F, lm: measure_attributes(V, lm, up=3), "up should be"),
     (lambda V, F, lm: attribute_jacobian(V.T, lm), "vertices"),
+    (lambda V, F, lm: attribute_jacobian(np.full_like(V, np.nan), lm), "non-finite"),
     (lambda V, F, lm: landmarks_on_scan(lm, V, V[:, :2], F), "scan_vertices"),
     (lambda V, F, lm: Landmarks(("a", "b"), sp.csr_matrix((1, 3))), "rows"),
 ])

@@ -1,9 +1,20 @@
-"""Batches of reshaped avatars for studies: a grid of attribute changes → GLB + PNGs (+ clip) + manifest.
+"""Batches of reshaped avatars for studies: a grid of measurement changes → GLB + PNGs (+ clip) + manifest.
 
-``scapekit stimuli SCAN --grid height=-10:10:5 --grid weight=-8:8:4 -o DIR`` fits and rigs the
-scan once, sets up one :class:`~scapekit.reshape.Reshaper`, solves every variant in the parent
-process (each a few back-substitutions, deterministic), and hands the writing — the slow part:
-GLB encoding, the renders and clips — to local worker processes or to a Dask cluster.
+``scapekit stimuli SCAN --grid bmi=-20%:+20%:10% -o DIR`` (changes: signed values or
+percentages) or ``--grid bmi=18.5,22,25,30`` (unsigned values: absolute targets) fits and rigs
+the scan once, sets up one :class:`~scapekit.reshape.Reshaper`, solves every variant in the
+parent process (a few reads of the scan's measurements each, deterministic), and hands the
+writing — the slow part: GLB encoding, the renders and clips — to local worker processes or to
+a Dask cluster. Each written GLB is read back and measured by the definitions
+(:meth:`~scapekit.reshape.Reshaper.measure_file`): the manifest's ``achieved_*`` columns are
+that reading, not the solver's.
+
+``manifest.csv`` holds, per variant, the files and their SHA-256, the grid's value, every ISO
+measurement before / requested / achieved with its unit in the column name, what was held, and
+what rebuilds the variant: all of β*, the fit (``fit.npz`` beside the manifest: θ′ and the
+placement), the scan's and the model's fingerprints, the density, seed and scapekit version —
+``Reshaper(load_scan(scan), Fit.load("fit.npz"), model, regression).transfer.apply(
+PosedBody(model, fit)(betas)[0])`` is the variant's vertices.
 
 The pictures (:class:`StimulusRendering`, :mod:`scapekit.viz.render`): one orthographic
 camera per named view for the whole set (same scale and floor line for every variant), 1024²
@@ -30,61 +41,133 @@ from pathlib import Path
 
 import numpy as np
 
+from typing import NamedTuple
+
 from .._progress import as_progress, steps
 from ..errors import BadInputError
-from .measure import ATTRIBUTES
+from .measurements import _ALIASES, resolve_name, unit_of
 
-__all__ = ["parse_change", "parse_grid", "grid_variants", "make_stimuli", "StimulusRendering", "MAX_VARIANTS"]
+__all__ = ["parse_change", "parse_target", "parse_grid", "Grid", "grid_variants", "make_stimuli", "StimulusRendering", "MAX_VARIANTS"]
 
 #: a grid larger than this needs ``allow_many=True`` (``--yes`` on the command line).
 MAX_VARIANTS = 100
 _NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)"
 
 
-def parse_change(text: str) -> tuple[str, float]:
-    """``"height=+10"`` → ``("height", 10.0)`` (centimetres)."""
-    m = re.fullmatch(rf"\s*([a-z_]+)\s*=\s*({_NUMBER})\s*", text)
-    if not m:
-        raise BadInputError(f"{text!r}: expected NAME=CENTIMETRES, e.g. height=+10")
-    if m.group(1) not in ATTRIBUTES:
-        raise BadInputError(f"unknown attribute {m.group(1)!r}; valid attributes: {', '.join(ATTRIBUTES)}")
-    return m.group(1), float(m.group(2))
+_HINT = "e.g. stature=+5, mass=-3, bmi=+10%"
 
 
-def parse_grid(text: str) -> tuple[str, list[float]]:
-    """``"height=-10:10:5"`` → ``("height", [-10, -5, 0, 5, 10])``; ``"hip=-2,0,3"`` lists values."""
-    m = re.fullmatch(rf"\s*([a-z_]+)\s*=\s*(.+?)\s*", text)
+def parse_change(text: str, attributes: str = "iso") -> tuple[str, object]:
+    """``"stature=+10"`` → ``("stature", 10.0)``; ``"bmi=+10%"`` → ``("bmi", "+10%")``.
+
+    The value is in the measurement's unit (cm, kg, kg/m²) or a percentage of the scan's own
+    value; the name is resolved (``height`` is ``stature``), an unknown one refused with the
+    valid names and their units.
+    """
+    m = re.fullmatch(rf"\s*([A-Za-z_]+)\s*=\s*({_NUMBER})\s*(%?)\s*", text)
     if not m:
-        raise BadInputError(f"{text!r}: expected NAME=START:STOP:STEP or NAME=V1,V2,..., e.g. height=-10:10:5")
-    name, spec = m.group(1), m.group(2)
-    if name not in ATTRIBUTES:
-        raise BadInputError(f"unknown attribute {name!r}; valid attributes: {', '.join(ATTRIBUTES)}")
-    if re.fullmatch(rf"{_NUMBER}:{_NUMBER}:{_NUMBER}", spec):
-        start, stop, step = map(float, spec.split(":"))
+        raise BadInputError(f"{text!r}: expected NAME=VALUE in cm, kg or kg/m² (a change may be a percentage), "
+                            f"{_HINT}")
+    name = resolve_name(m.group(1), attributes)
+    value = float(m.group(2))
+    return name, (f"{value:+g}%" if m.group(3) else value)
+
+
+def parse_target(text: str, attributes: str = "iso") -> tuple[str, float]:
+    """``"stature=180"`` → ``("stature", 180.0)``: an absolute value in the measurement's unit
+    (a percentage is refused: it is a change, ``--set``)."""
+    name, value = parse_change(text, attributes)
+    if isinstance(value, str):
+        raise BadInputError(f"--target {text.strip()}: a target is an absolute value in {unit_of(name)}; "
+                            f"a percentage is a change (--set {text.strip()})")
+    return name, value
+
+
+class Grid(NamedTuple):
+    """One measurement's values in a stimulus grid: changes (signed, or percentages) or
+    absolute targets (unsigned)."""
+
+    name: str
+    values: list
+    kind: str = "change"
+
+
+def parse_grid(text: str, attributes: str = "iso") -> Grid:
+    """One ``--grid``: ``"bmi=-20%:+20%:10%"`` (a range of changes), ``"stature=-10:10:5"``,
+    ``"hip_girth=-2,0,3.5"`` (listed changes) or ``"bmi=18.5,22,25,30"`` (absolute targets).
+
+    Values written with a sign or a % are changes (a percentage of the scan's own value);
+    unsigned values are targets in the measurement's unit (cm, kg, kg/m²).
+    """
+    m = re.fullmatch(r"\s*([A-Za-z_]+)\s*=\s*(.+?)\s*", text)
+    usage = (f"{text!r}: expected NAME=START:STOP:STEP or NAME=V1,V2,... (a sign or % makes them changes), "
+             "e.g. bmi=-20%:+20%:10% or bmi=18.5,22,25")
+    if not m:
+        raise BadInputError(usage)
+    name, spec = resolve_name(m.group(1), attributes), m.group(2)
+    item = rf"({_NUMBER})\s*(%?)"
+    if re.fullmatch(rf"{item}\s*:\s*{item}\s*:\s*{item}", spec):
+        parts = [p.strip() for p in spec.split(":")]
+    elif re.fullmatch(rf"{item}(?:\s*,\s*{item})*", spec):
+        parts = [p.strip() for p in spec.split(",")]
+    else:
+        raise BadInputError(usage)
+    percent = [p.endswith("%") for p in parts]
+    if any(percent) and not all(percent):
+        raise BadInputError(f"{text!r}: give every value as a percentage or none (e.g. -20%:+20%:10%)")
+    numbers = [float(p.rstrip("%")) for p in parts]
+    is_range = ":" in spec
+    signed = any(p[0] in "+-" for p in (parts[:2] if is_range else parts))
+    kind = "change" if signed or all(percent) else "target"
+    if is_range:
+        start, stop, step = numbers
         if step <= 0 or stop < start:
             raise BadInputError(f"{text!r}: a range needs START <= STOP and a positive STEP")
         count = int(np.floor((stop - start) / step + 1e-9)) + 1
         if count > 10_000:
             raise BadInputError(f"{text!r}: {count} values in one range is too many")
-        values = [round(start + i * step, 6) for i in range(count)]
-    elif re.fullmatch(rf"{_NUMBER}(?:,{_NUMBER})*", spec):
-        values = [float(v) for v in spec.split(",")]
-    else:
-        raise BadInputError(f"{text!r}: expected NAME=START:STOP:STEP or NAME=V1,V2,..., e.g. height=-10:10:5")
-    return name, values
+        numbers = [round(start + i * step, 6) for i in range(count)]
+    if kind == "target" and min(numbers) <= 0:
+        raise BadInputError(f"{text!r}: unsigned values are absolute targets; write changes with a sign (+2, -1)")
+    values = [f"{v:+g}%" for v in numbers] if all(percent) else numbers
+    return Grid(name, values, kind)
 
 
-def grid_variants(grids: list[tuple[str, list[float]]]) -> list[dict[str, float]]:
+def _grid(g) -> Grid:
+    return g if isinstance(g, Grid) else Grid(*g)
+
+
+def grid_variants(grids) -> list[dict[str, object]]:
     """Every combination of the grids' values, in a fixed order (the last grid varies fastest)."""
-    names = [n for n, _ in grids]
-    if len(set(names)) != len(names):
-        raise BadInputError("each attribute may have one --grid only")
-    return [dict(zip(names, combo)) for combo in itertools.product(*[v for _, v in grids])]
+    grids = [_grid(g) for g in grids]
+    names = [g.name for g in grids]
+    same = [_ALIASES.get(n, n).replace("height", "stature") for n in names]   # height is stature
+    if len(set(same)) != len(same):
+        raise BadInputError("each measurement may have one --grid only")
+    return [dict(zip(names, combo)) for combo in itertools.product(*[g.values for g in grids])]
 
 
-def _variant_name(index: int, change: dict) -> str:
-    parts = [f"{k}{v:+g}" for k, v in change.items()]
+def _split(variant: dict, kinds: dict) -> tuple[dict, dict]:
+    """(changes, targets) of a variant."""
+    return ({k: v for k, v in variant.items() if kinds[k] == "change"},
+            {k: v for k, v in variant.items() if kinds[k] == "target"})
+
+
+def _variant_name(index: int, change: dict, kinds: dict | None = None) -> str:
+    kinds = kinds or {}
+    parts = []
+    for k, v in change.items():
+        if kinds.get(k) == "target":
+            parts.append(f"{k}={v:g}")
+        elif isinstance(v, str):
+            parts.append(f"{k}{v.replace('%', 'pct')}")
+        else:
+            parts.append(f"{k}{v:+g}")
     return f"{index:04d}_" + ("_".join(parts) if parts else "base")
+
+
+def _unit_tag(name: str) -> str:
+    return {"cm": "cm", "kg": "kg", "kg/m²": "kg_m2"}[unit_of(name)]
 
 
 def _sha256(path: Path) -> str:
@@ -314,8 +397,9 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
         Set up on the fitted, rigged scan.
     parts : scapekit.export.AvatarParts
         The scan's shared GLB parts (from its rig).
-    grids : list of (name, values)
-        From :func:`parse_grid`: centimetre changes per attribute.
+    grids : list of Grid or (name, values[, kind])
+        From :func:`parse_grid`: changes (cm, kg, kg/m² or percentages) or targets per
+        measurement.
     out_dir : path
         Created if missing (its parent must exist).
     scheduler : str, optional
@@ -340,6 +424,8 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
 
     progress = as_progress(progress)
     rendering = (rendering or StimulusRendering()).checked()
+    grids = [_grid(g) for g in grids]
+    kinds = {g.name: g.kind for g in grids}
     variants = grid_variants(grids)
     if len(variants) > MAX_VARIANTS and not allow_many:
         raise BadInputError(f"the grid makes {len(variants)} variants (more than {MAX_VARIANTS}); "
@@ -351,7 +437,7 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
         raise BadInputError(f"{out_dir} is a file; give a folder for the stimuli")
     # Solve every variant first: a request outside the database fails before any file is written.
     for change in variants:
-        reshaper.requested_change(change, correlated=correlated)
+        reshaper.goals(*_split(change, kinds), correlated=correlated)
     out_dir.mkdir(exist_ok=True)
     for stale in out_dir.glob(".*.tmp"):          # temporaries of a killed run
         stale.unlink()
@@ -359,7 +445,17 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
     previous = _read_manifest(manifest_path)
     # One camera, scale and floor line for all variants, so the pictures compare at true size.
     render = _render_setup(reshaper, parts, rendering, out_dir)
-    names = [_variant_name(i, change) for i, change in enumerate(variants)]
+    names = [_variant_name(i, change, kinds) for i, change in enumerate(variants)]
+    # What rebuilds a variant besides its β*: the fit (θ′ and placement), in the folder once.
+    from .._io import atomic_write_bytes
+
+    fit_bytes = reshaper.fit.to_bytes()
+    fit_path = out_dir / "fit.npz"
+    if not fit_path.is_file() or fit_path.read_bytes() != fit_bytes:
+        atomic_write_bytes(fit_path, fit_bytes)
+    rebuild = {"fit": fit_path.name, "fit_sha256": hashlib.sha256(fit_bytes).hexdigest(),
+               "scan_fingerprint": _scan_fingerprint(reshaper.scan),
+               "model_id": hashlib.sha256(np.ascontiguousarray(reshaper.model.mean_vertices).tobytes()).hexdigest()[:16]}
     rows: dict[str, dict] = {}
     todo = []
     for i, (name, change) in enumerate(zip(names, variants)):
@@ -372,14 +468,20 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
 
     def row_for(i, files, result):
         row = {"variant": names[i], **{k: v for k, v in files.items() if k not in ("variant", "look")}}
-        for a in ATTRIBUTES:
-            row[f"change_{a}_cm"] = f"{variants[i].get(a, 0.0):g}"
-        for a in ATTRIBUTES:
-            row[f"requested_{a}_cm"] = f"{result.requested[a]:.2f}"
-            row[f"achieved_{a}_cm"] = f"{result.achieved[a]:.2f}"
-        row.update(look=files["look"], render_id=render[-1])
-        row.update(correlated=str(bool(correlated)).lower(), seed=seed, scapekit_version=__version__,
-                   betas=" ".join(f"{b:.6g}" for b in result.betas[:12]))
+        for g in grids:
+            v = variants[i][g.name]
+            row[f"{g.kind}_{g.name}"] = v if isinstance(v, str) else f"{v:g}"
+        # achieved: the GLB as written, read back and measured by the definitions
+        measured = reshaper.measure_file(out_dir / files["glb"], result.betas, shift=parts.shift)
+        for a in reshaper.names:
+            tag = f"{a}_{_unit_tag(a)}"
+            row[f"before_{tag}"] = f"{result.before[a]:.2f}"
+            row[f"requested_{tag}"] = f"{result.requested[a]:.2f}" if a in result.requested else ""
+            row[f"achieved_{tag}"] = f"{measured[a]:.2f}" if a in measured else ""
+        row.update(named=" ".join(result.named), held=" ".join(result.held), look=files["look"],
+                   render_id=render[-1], attributes=reshaper.attributes, correlated=str(bool(correlated)).lower(),
+                   density_kg_m3=f"{reshaper.density:g}", seed=seed, scapekit_version=__version__, **rebuild,
+                   betas=" ".join(repr(float(b)) for b in result.betas))
         return row
 
     def finish(i, files, result):
@@ -389,7 +491,7 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
         report(f"wrote {', '.join(written)} ({len(rows)}/{len(variants)})")
 
     def solved(i):
-        result = reshaper.reshape(variants[i], correlated=correlated)
+        result = reshaper.reshape(*_split(variants[i], kinds), correlated=correlated)
         return result, result.joints
     with steps(progress, total=len(todo), desc="stimuli", unit="variant") as report:
         if scheduler is not None:
@@ -405,6 +507,16 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
     for stale in out_dir.glob(".*.tmp"):          # left by a writer that died mid-file (redone since)
         stale.unlink(missing_ok=True)
     return [rows[n] for n in names]
+
+
+def _scan_fingerprint(scan) -> str:
+    """SHA-256 of the scan's file (of its vertices and faces when it has none)."""
+    path = getattr(scan, "path", None)
+    if path is not None and Path(path).is_file():
+        return _sha256(Path(path))
+    digest = hashlib.sha256(np.ascontiguousarray(scan.vertices, dtype=np.float64).tobytes())
+    digest.update(np.ascontiguousarray(scan.faces, dtype=np.int64).tobytes())
+    return digest.hexdigest()
 
 
 def _window(workers: int) -> int:
