@@ -46,7 +46,7 @@ JOB = textwrap.dedent('''
             time.sleep(float(os.environ["SLOW"]))
             return export(*args)
         stimuli._export = slow
-    grids = [("height", [-2.0, 0.0, 2.0]), ("hip", [-1.0, 1.0])]
+    grids = [("height", [-2.0, 0.0, 2.0]), ("hip_girth", [-1.0, 1.0])]
     stimuli.make_stimuli(reshaper, AvatarParts.from_rig(scan, rig), grids, out, workers=1, seed=7)
     print("done", flush=True)
 ''')

@@ -136,6 +136,9 @@ def prepare_paper_stages(model, *, scan_verts=60_000, seed=SCAN_SEED, fit_option
     true_body = scan.frame.to_model(syn.model_to_file(syn.true_vertices_model_frame))
     P, _ = interpolation_matrix(scan.vertices, true_body, model.faces)
     true_weights = np.asarray(P @ model.weights)
-    reshaper = pipeline.reshaper  # on rigs["harmonic"]
+    from ..reshape import Reshaper
+
+    reshaper = Reshaper(scan, fit, model, pipeline.regression, rigs["harmonic"], throw=False,
+                        attributes="paper")  # the paper's six attributes, for its figures
     lap("reshaper_s")
     return PaperStages(model, scan, fit, rigs, true_joints, true_weights, reshaper, timings)
