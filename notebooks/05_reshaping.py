@@ -48,7 +48,7 @@ from IPython.display import display
 
 from scapekit.fit import FitOptions, fit_scan
 from scapekit.model import load_or_build_model
-from scapekit.reshape import ATTRIBUTES, Reshaper, load_or_build_regression, measure
+from scapekit.reshape import Reshaper, load_or_build_regression, measure, unit_of
 from scapekit.rig import rig_scan
 from scapekit.scan import load_scan
 from scapekit.synthetic import make_synthetic_scan
@@ -88,23 +88,23 @@ print(f"{scan.n_scan_verts:,} scan vertices; fit {fit.stats['mean_mm']:.2f} mm m
 # %% [markdown]
 # ## 2. Measuring a body
 #
-# `scapekit.reshape.measure` takes any body in the template's topology. The six attributes
-# of the paper are distances between landmarks: "weight" is the belly-button-to-back depth
-# and "chest" the back-to-nipple depth, as the paper defines them; leg and arm length run
-# along the limb through the knee / elbow so a mild bend does not shorten them. The tape-measure
-# girths and the volume are extras (they are not smooth functions of the vertices, so they
-# are reported, not regressed).
+# `scapekit.reshape.measure` takes the ISO 7250-1 / 8559-1 measurements a tape or stadiometer
+# would: stature from the floor the soles stand on to the crown, body mass as enclosed volume ×
+# density (1000 kg/m³ by default), BMI, girths as a tape reads them (the convex hull of the
+# body's section at the landmark's plane, arms left out), inseam, arm length, shoulder
+# breadth — every value with its unit. The paper's six attributes (landmark distances such
+# as its "weight", a belly depth) are `attributes="paper"`.
 
 # %%
 body = model.body(fit.betas)  # V'(β'), the fitted shape in the rest pose
 for name, value in measure(body, faces=model.faces).items():
-    print(f"  {name:20s} {value:7.1f} {'L' if name == 'volume' else 'cm'}")
+    print(f"  {name:17s} {value:7.1f} {unit_of(name)}")
 
 # %% [markdown]
 # ## 3. The regression f(γ) = β
 #
 # Over the database (the bodies the model was built from), each body's β and its measured
-# γ give the least-squares map A. R² says how much of each attribute's spread across the
+# γ give the least-squares map A (solved for whichever measurements are held). R² says how much of each attribute's spread across the
 # database a linear function of β explains (cross-validated). With the full 1000-body model
 # every R² is above 0.99; a CI run's 60-body model has nearly as many components as bodies,
 # so its cross-validated R² is low — that is the honest number, not a bug.
@@ -114,9 +114,8 @@ regression = load_or_build_regression(model, progress=True)
 print(regression.summary())
 
 fig, ax = plt.subplots(figsize=(4.5, 3.5))
-g = regression.attributes
-ax.scatter(g[:, 0], g[:, 4], s=4)
-ax.set(xlabel="height (cm)", ylabel="leg length (cm)", title="the database: attributes co-vary")
+ax.scatter(regression.column("stature"), regression.column("inseam"), s=4)
+ax.set(xlabel="stature (cm)", ylabel="inseam (cm)", title="the database: measurements co-vary")
 plt.show()
 
 # %% [markdown]
@@ -124,9 +123,9 @@ plt.show()
 #
 # `Reshaper` does the per-scan work once: the triangle correspondence (closest compatible
 # triangle of M' for each scan triangle), the factorisation of the scan's Laplacian, the
-# landmarks carried onto the scan, and the six attribute directions. It then *calibrates*
-# them: a regression step of one centimetre changes the scan's own measurement by J (close
-# to, not exactly, the identity — the scan is posed and is not M'), so it uses B = A J⁻¹.
+# landmarks and body parts carried onto the scan, the regression's directions, and J: how
+# much the scan's own measurements change along each (close to, not exactly, the identity —
+# the scan is posed and is not M'), which starts the solver.
 
 # %%
 tic = time.perf_counter()
@@ -135,8 +134,8 @@ print(f"set up in {time.perf_counter() - tic:.2f} s: correspondence "
       f"{reshaper.transfer.report['correspondence_s']:.2f} s, factorisation "
       f"{reshaper.transfer.report['factor_s']:.2f} s ({reshaper.transfer.report['factorization']}), "
       f"{100 * reshaper.transfer.report['matched_faces']:.1f}% of scan triangles matched")
-print("the scan measures:", {k: round(v, 1) for k, v in zip(ATTRIBUTES, reshaper.before)})
-print("calibration J (scan cm per regression cm), diagonal:", np.round(np.diag(reshaper.calibration), 3))
+print("the scan measures:", {k: f"{v:.1f} {unit_of(k)}" for k, v in zip(reshaper.names, reshaper.before)})
+print("notes:", reshaper.notes or "none")
 
 # %% [markdown]
 # **Check the claim of linearity.** The zero change gives the scan back, and the fast path
@@ -145,36 +144,38 @@ print("calibration J (scan cm per regression cm), diagonal:", np.round(np.diag(r
 # %%
 zero = reshaper.reshape({})
 print(f"zero change: max vertex move {1e3 * np.abs(zero.vertices - scan.vertices).max():.2e} mm")
-d = np.array([4.0, 1.0, 0.0, 1.0, 2.0, -1.0])
+d = {"stature": 4.0, "waist_girth": 1.0, "inseam": 2.0}
 fast, _ = reshaper.preview(d)
-full = reshaper.transfer.apply(reshaper.body(fit.betas + reshaper.directions @ d)[0])
+u = np.array([d.get(k, 0.0) for k in reshaper.controls]) @ reshaper._sliders
+full = reshaper.transfer.apply(reshaper.body(fit.betas + reshaper.directions @ u)[0])
 print(f"preview vs full solve: max {1e3 * np.abs(fast - full).max():.2e} mm")
 
 # %% [markdown]
 # ## 5. Sliders
 #
-# Six sliders, one per attribute, in centimetres of change. Each move calls
-# `reshaper.preview` (vertices and skeleton) and `reshaper.measure` (the readout), and
-# replaces the viewer's position buffers — nothing is rebuilt.
+# One slider per measurement, in its unit (cm, kg). Each move calls `reshaper.preview`
+# (vertices and skeleton) and `reshaper.measure` (the ISO readout: stature, mass, BMI and the
+# girths re-cut on the faces near each plane), and replaces the viewer's position buffers —
+# nothing is rebuilt.
 
 # %%
 viewer = MeshViewer(scan.vertices, scan.faces, joints=rig.joints, parents=rig.parents, width=420, height=520)
 sliders = {a: widgets.FloatSlider(value=0.0, min=-8.0, max=8.0, step=0.5, description=a,
-                                  continuous_update=True) for a in ATTRIBUTES}
+                                  continuous_update=True) for a in reshaper.controls}
 readout = widgets.HTML()
 timing = widgets.Label()
 
 
 def show(_=None):
     tic = time.perf_counter()
-    delta = np.array([sliders[a].value for a in ATTRIBUTES])
+    delta = np.array([sliders[a].value for a in reshaper.controls])
     vertices, joints = reshaper.preview(delta)
     got = reshaper.measure(vertices)
     compute_ms = 1e3 * (time.perf_counter() - tic)
     viewer.update(vertices=vertices, joints=joints)
-    rows = "".join(f"<tr><td>{a}</td><td>{reshaper.before[i]:.1f}</td><td><b>{got[a]:.1f}</b></td></tr>"
-                   for i, a in enumerate(ATTRIBUTES))
-    readout.value = f"<table class='scapekit-readout'><tr><th></th><th>before</th><th>now (cm)</th></tr>{rows}</table>"
+    rows = "".join(f"<tr><td>{a}</td><td>{reshaper.before[i]:.1f}</td><td><b>{got[a]:.1f}</b></td>"
+                   f"<td>{unit_of(a)}</td></tr>" for i, a in enumerate(reshaper.names))
+    readout.value = f"<table class='scapekit-readout'><tr><th></th><th>before</th><th>now</th><th></th></tr>{rows}</table>"
     timing.value = f"computed in {compute_ms:.1f} ms"
 
 
@@ -192,7 +193,7 @@ rng = np.random.default_rng(0)
 times = []
 for _ in range(30):
     tic = time.perf_counter()
-    v, j = reshaper.preview(rng.uniform(-5, 5, len(ATTRIBUTES)))
+    v, j = reshaper.preview(rng.uniform(-2, 2, len(reshaper.controls)))
     reshaper.measure(v)
     times.append(1e3 * (time.perf_counter() - tic))
 print(f"{scan.n_scan_verts:,} vertices: median {np.median(times):.1f} ms per update")
@@ -200,15 +201,14 @@ print(f"{scan.n_scan_verts:,} vertices: median {np.median(times):.1f} ms per upd
 # %% [markdown]
 # ## 6. Exact changes and targets
 #
-# `reshape` is the exact path: it starts from B Δγ and re-measures the *full* solve until the
-# scan measures what was asked (typically one or two iterations). Attributes not named are
-# held; `correlated=True` lets them follow the database instead ("taller" then also means
-# longer legs).
+# `reshape` is the exact path: it re-measures the reshaped scan until it measures what was
+# asked (a few iterations). Lengths and girths not named are held — except that a mass or BMI
+# change lets the girths follow the database's weight direction; `correlated=True` lets
+# everything follow the database instead ("taller" then also means longer legs).
 
 # %%
 def table(result):
-    for a in ATTRIBUTES:
-        print(f"  {a:11s} {result.before[a]:7.1f} → asked {result.requested[a]:7.1f}, got {result.achieved[a]:7.1f}")
+    print(result.table())
 
 
 taller = reshaper.reshape({"height": 8.0})
@@ -217,8 +217,9 @@ table(taller)
 free = reshaper.reshape({"height": 8.0}, correlated=True)
 print("height +8 cm, the others following the database:")
 table(free)
-target = reshaper.reshape(targets={"height": reshaper.before[0] + 5, "hip": reshaper.before[3] + 2})
-print("targets: height = before + 5, hip = before + 2:")
+now = dict(zip(reshaper.names, reshaper.before))
+target = reshaper.reshape(targets={"stature": now["stature"] + 5, "hip_girth": now["hip_girth"] + 2})
+print("targets: stature = before + 5 cm, hip girth = before + 2 cm:")
 table(target)
 
 # %% [markdown]
@@ -226,7 +227,7 @@ table(target)
 
 # %%
 try:
-    reshaper.reshape({"weight": -30})
+    reshaper.reshape({"bmi": "-60%"})
 except Exception as exc:
     print(type(exc).__name__, "—", exc)
 
@@ -237,8 +238,8 @@ except Exception as exc:
 # offline renderer `scapekit stimuli` uses for its PNGs.
 
 # %%
-variants = [("height −8", {"height": -8.0}), ("original", {}), ("height +8", {"height": 8.0}),
-            ("weight +3", {"weight": 3.0}), ("legs +6", {"leg_length": 6.0})]
+variants = [("stature −8 cm", {"stature": -8.0}), ("original", {}), ("stature +8 cm", {"stature": 8.0}),
+            ("BMI +15 %", {"bmi": "+15%"}), ("inseam +6 cm", {"inseam": 6.0})]
 upright = fit.rotation  # undo the scan's yaw for the pictures
 fig, axes = plt.subplots(1, len(variants), figsize=(3.0 * len(variants), 4.2))
 for ax, (label, change) in zip(axes, variants):
@@ -248,6 +249,34 @@ for ax, (label, change) in zip(axes, variants):
                        floor=float(scan.vertices[:, 1].min()))
     ax.imshow(img)
     ax.set(title=label)
+    ax.axis("off")
+plt.show()
+
+# %% [markdown]
+# ## 7b. A BMI series, measured on the files
+#
+# Body-image studies change a participant's BMI in steps (±10, 20 %). Each variant is written
+# as a GLB, read back, and measured by the same definitions — the numbers under each picture
+# are the file's, not the solver's.
+
+# %%
+from scapekit.export import AvatarParts, write_avatar  # noqa: E402
+
+series_dir = Path(tempfile.mkdtemp(prefix="scapekit-05-bmi-"))
+parts = AvatarParts.from_rig(scan, rig, animate=False)
+steps_pct = (-20, -10, 0, 10, 20)
+fig, axes = plt.subplots(1, len(steps_pct), figsize=(2.8 * len(steps_pct), 5.0))
+for ax, pct in zip(axes, steps_pct):
+    r = reshaper.reshape({"bmi": f"{pct:+d}%"})
+    glb = write_avatar(series_dir / f"bmi{pct:+d}.glb", parts, r.vertices, r.joints)
+    m = reshaper.measure_file(glb, r.betas, shift=parts.shift)
+    c = r.vertices.mean(axis=0)
+    ax.imshow(render_views((r.vertices - c) @ upright + c, scan.faces, height=360, extent=2.1,
+                           floor=float(scan.vertices[:, 1].min())))
+    ax.set(title=f"BMI {pct:+d} %")
+    ax.text(0.5, -0.02, f"BMI {m['bmi']:.1f} · {m['mass']:.1f} kg\nstature {m['stature']:.1f} cm\n"
+            f"waist {m['waist_girth']:.1f} · hip {m['hip_girth']:.1f} cm", transform=ax.transAxes,
+            ha="center", va="top", fontsize=8)
     ax.axis("off")
 plt.show()
 
@@ -262,7 +291,7 @@ plt.show()
 print(f"vertices {taller.vertices.shape} (scan {scan.vertices.shape}); faces untouched: "
       f"{reshaper.scan.faces is scan.faces}")
 moved = 1e3 * np.linalg.norm(taller.vertices - scan.vertices, axis=1)
-print(f"height +8: vertices moved {moved.min():.1f}–{moved.max():.1f} mm; soles "
+print(f"stature +8: vertices moved {moved.min():.1f}–{moved.max():.1f} mm; soles "
       f"{moved[reshaper.transfer.soles].mean():.2f} mm (the feet stay on the floor)")
 head = list(rig.bone_names).index("head")
 print(f"head joint: {rig.joints[head, 1]:.3f} m → {taller.joints[head, 1]:.3f} m")
@@ -273,7 +302,7 @@ print(f"head joint: {rig.joints[head, 1]:.3f} m → {taller.joints[head, 1]:.3f}
 # `scapekit stimuli` renders every variant with `scapekit.viz.render`: one orthographic camera
 # per view for the whole set (same scale, same floor line), 3 × 3 supersampling, smooth shading
 # from vertex normals under a fixed key / fill / rim light rig, in the scan's own colours
-# (`look="scan"`) or a neutral clay. Here a small grid — height down the rows, weight across —
+# (`look="scan"`) or a neutral clay. Here a small grid — stature down the rows, BMI across —
 # at 320² a picture; `describe()` is what a methods section reports.
 
 # %%
@@ -285,14 +314,14 @@ renderer = Renderer(scan.faces, look="neutral")
 rows = []
 for dh in (-6.0, 0.0, 6.0):
     row = []
-    for dw in (0.0, 3.0):
-        v = reshaper.reshape({"height": dh, "weight": dw}).vertices
+    for dw in (0, 10):
+        v = reshaper.reshape({"stature": dh, "bmi": f"{dw:+d}%"}).vertices
         row.append(renderer.image((v - v.mean(axis=0)) @ upright + v.mean(axis=0), cam))
     rows.append(sheet(row))
 grid = np.concatenate(rows, axis=0)
 fig, ax = plt.subplots(figsize=(4.4, 6.6))
 ax.imshow(grid)
-ax.set(title="height −6 / 0 / +6 cm (rows), weight 0 / +3 cm (columns)")
+ax.set(title="stature −6 / 0 / +6 cm (rows), BMI +0 / +10 % (columns)")
 ax.axis("off")
 plt.show()
 print({k: renderer.describe()[k] for k in ("look", "antialiasing", "shading")})
@@ -301,13 +330,14 @@ print({k: renderer.describe()[k] for k in ("look", "antialiasing", "shading")})
 # ## Exercise
 #
 # 1. **Held vs correlated.** Make a "taller" variant both ways and render them. Which looks
-#    more like a real taller person? Look at `regression.conditional_change({"height": 8})`.
+#    more like a real taller person? Look at
+#    `regression.conditional_change({"stature": 8}, reshaper.controls)`.
 # 2. **The normal term.** `scapekit.reshape.transfer` keeps each triangle's normal direction
 #    unchanged (Q = J + n nᵀ) to stay linear. Scale M' by 1.2 along one axis and compare
 #    `DeformationTransfer.apply` with the scan scaled the same way: how large is the error,
 #    and where?
-# 3. **Batches.** On the command line, `scapekit stimuli SCAN --grid height=-8:8:4
-#    --grid weight=-4:4:4 -o stimuli` writes every variant as GLB + PNG with a manifest.
+# 3. **Batches.** On the command line, `scapekit stimuli SCAN --grid bmi=-20%:+20%:10%
+#    -o stimuli` writes every variant as GLB + PNG with a manifest.
 #    Kill it half-way (Ctrl-C) and run it again: what is redone?
 
 # %% [markdown] tags=["solution"]
@@ -321,14 +351,14 @@ print({k: renderer.describe()[k] for k in ("look", "antialiasing", "shading")})
 # length, so the extra height goes into the torso and neck; "taller, the rest following
 # the database" lengthens the limbs too, the way taller people in the database have longer
 # legs — usually the more natural-looking of the two. `conditional_change` prints that
-# expected change of every attribute.
+# expected change of every measurement.
 
 # %% tags=["solution"] jupyter={"source_hidden": true}
-expected = regression.conditional_change({"height": 8.0})
-print("with height +8 cm, the database expects (cm):",
-      ", ".join(f"{a} {d:+.1f}" for a, d in zip(ATTRIBUTES, expected)))
-pair = [("taller, others held", reshaper.reshape({"height": 8.0})),
-        ("taller, correlated", reshaper.reshape({"height": 8.0}, correlated=True))]
+expected = regression.conditional_change({"stature": 8.0}, reshaper.controls)
+print("with stature +8 cm, the database expects:",
+      ", ".join(f"{a} {d:+.1f} {unit_of(a)}" for a, d in expected.items()))
+pair = [("taller, others held", reshaper.reshape({"stature": 8.0})),
+        ("taller, correlated", reshaper.reshape({"stature": 8.0}, correlated=True))]
 fig, axes = plt.subplots(1, 3, figsize=(9, 4.2))
 for ax, (label, v) in zip(axes, [("original", scan.vertices)] + [(k, r.vertices) for k, r in pair]):
     c = v.mean(axis=0)
@@ -338,7 +368,7 @@ for ax, (label, v) in zip(axes, [("original", scan.vertices)] + [(k, r.vertices)
     ax.axis("off")
 plt.show()
 for label, r in pair:
-    print(f"{label:22s} legs {r.achieved['leg_length'] - r.before['leg_length']:+.1f} cm, "
+    print(f"{label:22s} inseam {r.achieved['inseam'] - r.before['inseam']:+.1f} cm, "
           f"arms {r.achieved['arm_length'] - r.before['arm_length']:+.1f} cm")
 
 # %% [markdown] tags=["solution"]
@@ -375,11 +405,10 @@ plt.show()
 # of a killed run are removed first).
 
 # %% tags=["solution"] jupyter={"source_hidden": true}
-from scapekit.export import AvatarParts  # noqa: E402
 from scapekit.reshape.stimuli import make_stimuli, parse_grid  # noqa: E402
 
 batch = Path(tempfile.mkdtemp(prefix="scapekit-05-stimuli-")) / "stimuli"
-grids = [parse_grid("height=-4:4:8"), parse_grid("weight=-2:2:4")]
+grids = [parse_grid("stature=-4:4:8"), parse_grid("bmi=-10%:+10%:20%")]
 parts = AvatarParts.from_rig(scan, rig)
 first = make_stimuli(reshaper, parts, grids, batch, workers=0)
 (batch / first[-1]["glb"]).unlink()  # "killed" while writing the last variant

@@ -81,7 +81,8 @@ model = load_or_build_model(N_BODIES, progress=True)
 fit = fit_scan(scan, model, options=FitOptions(max_rounds=MAX_ROUNDS, min_rounds=min(8, MAX_ROUNDS)),
                progress=True)
 rig = rig_scan(scan, fit, model, throw=not FORCE)
-reshaper = Reshaper(scan, fit, model, load_or_build_regression(model), rig, throw=not FORCE)
+reshaper = Reshaper(scan, fit, model, load_or_build_regression(model), rig, throw=not FORCE,
+                    attributes="paper")  # the paper's leg length (hip joint over knee and ankle to the sole)
 print(f"ready in {time.perf_counter() - tic:.1f} s; the scan's leg length is "
       f"{reshaper.before[4]:.1f} cm")
 

@@ -18,11 +18,11 @@ import numpy as np
 
 __all__ = ["bundled_scan", "run_demo", "VARIANTS"]
 
-#: the demo's reshaped variants: file stem, caption, changes (cm), correlated.
+#: the demo's reshaped variants: file stem, caption, changes (cm, kg, kg/m² or %), correlated.
 VARIANTS = (
-    ("avatar-taller", "taller +8 cm", {"height": 8.0}, True),   # limbs follow the database
-    ("avatar-heavier", "belly +4 cm", {"weight": 4.0}, False),  # 'weight': navel-to-back depth
-    ("avatar-long-legs", "legs +6 cm", {"leg_length": 6.0}, False),
+    ("avatar-taller", "stature +8 cm", {"stature": 8.0}, True),   # limbs follow the database
+    ("avatar-heavier", "BMI +15 %", {"bmi": "+15%"}, False),      # mass as the database puts it on
+    ("avatar-long-legs", "inseam +6 cm", {"inseam": 6.0}, False),
 )
 
 SCAN_SEED = 1001
@@ -65,7 +65,7 @@ def run_demo(out: Path, *, n_bodies: int = 1000, skeleton: str = "game_engine",
     """
     from .export import write_avatar, write_fit
     from .pipeline import Pipeline
-    from .reshape import ATTRIBUTES
+    from .reshape import unit_of
 
     start = time.perf_counter()
 
@@ -89,12 +89,17 @@ def run_demo(out: Path, *, n_bodies: int = 1000, skeleton: str = "game_engine",
         result = reshaper.reshape(change, correlated=correlated)
         path = Path(write_avatar(out / f"{stem}.glb", parts, result.vertices, result.joints))
         written.append(path)
-        avatars.append((caption, path, result.achieved))
-        step(f"{stem}: " + ", ".join(f"{k} {result.before[k]:.1f}→{result.achieved[k]:.1f}"
-                                     for k in change))
-        for a in ATTRIBUTES:
-            rows.append({"avatar": stem, "attribute": a, "before_cm": f"{result.before[a]:.2f}",
-                         "requested_cm": f"{result.requested[a]:.2f}", "achieved_cm": f"{result.achieved[a]:.2f}"})
+        # achieved: the file as written, read back and measured by the definitions
+        measured = reshaper.measure_file(path, result.betas, shift=parts.shift)
+        avatars.append((caption, path, measured))
+        step(f"{stem}: " + ", ".join(f"{k} {result.before[k]:.1f}→{measured[k]:.1f} {unit_of(k)}"
+                                     for k in result.named))
+        for a in reshaper.names:
+            asked = result.requested.get(a)
+            rows.append({"avatar": stem, "measurement": a, "unit": unit_of(a), "before": f"{result.before[a]:.2f}",
+                         "requested": "" if asked is None else f"{asked:.2f}",
+                         "achieved": f"{measured[a]:.2f}" if a in measured else "",
+                         "held": "yes" if a in result.held else ""})
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
     writer.writeheader()
@@ -104,9 +109,13 @@ def run_demo(out: Path, *, n_bodies: int = 1000, skeleton: str = "game_engine",
     written.append(atomic_write_bytes(out / "measurements.csv", buffer.getvalue().encode()))
     from .export import write_player_html
 
-    captions = [f"height {m['height']:.1f} · weight {m['weight']:.1f}\n"
-                f"chest {m['chest']:.1f} · hip {m['hip']:.1f}\n"
-                f"legs {m['leg_length']:.1f} · arms {m['arm_length']:.1f} cm" for _, _, m in avatars]
+    def caption(m):
+        heavy = f" · {m['mass']:.1f} kg · BMI {m['bmi']:.1f}" if "mass" in m else ""
+        return (f"stature {m['stature']:.1f} cm{heavy}\n"
+                f"chest {m['chest_girth']:.1f} · waist {m['waist_girth']:.1f} · hip {m['hip_girth']:.1f} cm\n"
+                f"inseam {m['inseam']:.1f} · arm {m['arm_length']:.1f} cm")
+
+    captions = [caption(m) for _, _, m in avatars]
     written.append(Path(write_player_html(out / "index.html", [(label, p) for label, p, _ in avatars],
                                           captions=captions, title="scapekit demo: one scan, four avatars")))
     step("wrote index.html: open it in a browser (offline) to see the avatars walk")

@@ -10,7 +10,7 @@ the file browser:
 1. double-clicks ``helper.py`` (a plain script): it opens in the text editor;
 2. double-clicks ``01_model_building.py``: it opens as a notebook panel with the notebook's
    cells (the ``scapekit-course`` JupyterLab extension's doing; screenshot saved);
-3. double-clicks ``05_reshaping.py``, runs all its cells, moves the ``height`` slider with
+3. double-clicks ``05_reshaping.py``, runs all its cells, moves the ``stature`` slider with
    the keyboard, and asserts:
 
    (a) the WebGL canvas changed (element screenshots before and after, pixel by pixel);
@@ -61,7 +61,7 @@ KERNEL_ENV = {
     "SCAPEKIT_MAX_ROUNDS": "3",
 }
 RUN_ALL_TIMEOUT_S = 600  # ~1-2 min on a quiet machine; the shared 2 cores can be 5x slower
-SLIDER = "height"
+SLIDER = "stature"
 SLIDER_STEPS = 8  # ArrowRight presses; the sliders step by 0.5 cm, so +4 cm
 
 

@@ -17,9 +17,13 @@ def test_demo_writes_every_file(tmp_path, monkeypatch, capsys):
         assert f"demo-output/{name}" in printed           # it ends by naming the files
     with (out / "measurements.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    asked = {(r["avatar"], r["attribute"]): (float(r["requested_cm"]), float(r["achieved_cm"])) for r in rows}
-    for key in (("avatar-taller", "height"), ("avatar-heavier", "weight"), ("avatar-long-legs", "leg_length")):
-        requested, achieved = asked[key]
-        assert abs(achieved - requested) < 1.0, (key, requested, achieved)
+    # the ISO set with units; achieved is each written GLB read back and measured
+    asked = {(r["avatar"], r["measurement"]): (float(r["requested"]), float(r["achieved"]), r["unit"])
+             for r in rows if r["requested"]}
+    for key, tolerance in ((("avatar-taller", "stature"), 0.5), (("avatar-heavier", "bmi"), 0.2),
+                           (("avatar-long-legs", "inseam"), 0.5)):
+        requested, achieved, _ = asked[key]
+        assert abs(achieved - requested) < tolerance, (key, requested, achieved)
+    assert asked[("avatar-long-legs", "stature")][2] == "cm" and asked[("avatar-heavier", "bmi")][2] == "kg/m²"
     page = (out / "index.html").read_text()
     assert "https://" not in page and "http://" not in page

@@ -38,33 +38,44 @@ def cmd_rig(args) -> int:
                          (save, rig.save))
 
 
-def _attribute_table(result) -> str:
-    lines = [f"{'attribute':<12} {'before':>8} {'asked':>8} {'achieved':>9}   (cm)"]
-    for k in result.requested:
-        lines.append(f"{k:<12} {result.before[k]:8.2f} {result.requested[k]:8.2f} {result.achieved[k]:9.2f}")
-    return "\n".join(lines)
+def _reshaper(pipeline, args):
+    """The pipeline's reshaper, or one on its stages for ``--attributes paper`` / ``--density``."""
+    from ..reshape import DEFAULT_DENSITY, Reshaper
+
+    if args.attributes == "iso" and args.density == DEFAULT_DENSITY:
+        return pipeline.reshaper
+    return Reshaper(pipeline.scan, pipeline.fit, pipeline.model, pipeline.regression, pipeline.rig,
+                    throw=pipeline.throw, attributes=args.attributes, density=args.density)
 
 
 def cmd_reshape(args) -> int:
-    """Reshape the scan itself by attribute changes or targets (cm) and write an animated GLB."""
+    """Reshape the scan itself to measurements (changes or targets in cm, kg, kg/m², or a % change)
+    and write an animated GLB; the table's achieved column is that GLB read back and measured."""
     from ..export import write_avatar
-    from ..reshape.stimuli import parse_change
+    from ..reshape.stimuli import parse_change, parse_target
 
     out = check_output_file(Path(args.output), ".glb")
     save = check_output_file(Path(args.save_reshape), ".npz") if args.save_reshape else None
-    deltas = dict(parse_change(s) for s in args.set or [])
-    targets = dict(parse_change(s) for s in args.target or [])
+    deltas = dict(parse_change(s, args.attributes) for s in args.set or [])
+    targets = dict(parse_target(s, args.attributes) for s in args.target or [])
     if not deltas and not targets:
-        raise ScapekitError("nothing to change: give --set NAME=CM (a change) or --target NAME=CM")
+        raise ScapekitError("nothing to change: give --set NAME=VALUE (a change, e.g. bmi=+10%) or "
+                            "--target NAME=VALUE (e.g. stature=180)")
     tic = time.perf_counter()
     pipeline = scan_pipeline(args)
-    result = pipeline.reshaper.reshape(deltas, targets, correlated=args.correlated)
-    print(_attribute_table(result), flush=True)
+    reshaper = _reshaper(pipeline, args)
+    result = reshaper.reshape(deltas, targets, correlated=args.correlated)
     if "warning" in result.report:
         progress("warning: " + result.report["warning"])
+    for note in result.report.get("notes", []):
+        progress("note: " + note)
     progress(f"reshaped in {time.perf_counter() - tic:.1f} s")
-    return write_outputs((out, lambda path: write_avatar(path, pipeline.parts, result.vertices, result.joints)),
+    code = write_outputs((out, lambda path: write_avatar(path, pipeline.parts, result.vertices, result.joints)),
                          (save, result.save))
+    if code == 0:
+        print(result.table(reshaper.measure_file(out, result.betas, shift=pipeline.parts.shift)), flush=True)
+        progress("achieved: the written GLB read back and measured by the definitions")
+    return code
 
 
 def cmd_stimuli(args) -> int:
@@ -78,9 +89,9 @@ def cmd_stimuli(args) -> int:
     if out.exists() and not out.is_dir():
         raise ScapekitError(f"{out} is a file; give a folder for the stimuli")
     check_writable(out if out.is_dir() else parent, out)
-    grids = [parse_grid(g) for g in args.grid or []]
+    grids = [parse_grid(g, args.attributes) for g in args.grid or []]
     if not grids:
-        raise ScapekitError("no variants: give at least one --grid NAME=START:STOP:STEP")
+        raise ScapekitError("no variants: give at least one --grid NAME=START:STOP:STEP (e.g. bmi=-20%:+20%:10%)")
     n = len(grid_variants(grids))
     if n > MAX_VARIANTS and not args.yes:
         raise ScapekitError(f"the grid makes {n} variants (more than {MAX_VARIANTS}); pass --yes to write them all")
@@ -91,7 +102,7 @@ def cmd_stimuli(args) -> int:
         clip_format=args.clip_format).checked()          # refused before any work
     tic = time.perf_counter()
     pipeline = scan_pipeline(args)
-    rows = make_stimuli(pipeline.reshaper, pipeline.parts, grids, out, correlated=args.correlated,
+    rows = make_stimuli(_reshaper(pipeline, args), pipeline.parts, grids, out, correlated=args.correlated,
                         scheduler=args.scheduler, workers=args.workers, allow_many=args.yes, seed=args.seed,
                         progress=progress, rendering=rendering)
     progress(f"wrote {len(rows)} variants and {out / 'manifest.csv'} in {time.perf_counter() - tic:.1f} s")
@@ -118,21 +129,35 @@ def add_rig(sub) -> None:
 def add_reshape(sub) -> None:
     p = add_scan_command(sub, cmd_reshape, output_help="reshaped avatar, .glb",
                          force_help="reshape even if the fit fails its check")
-    p.add_argument("--set", action="append", metavar="NAME=CM",
-                   help="change an attribute by CM centimetres, e.g. height=+10 (repeatable)")
-    p.add_argument("--target", action="append", metavar="NAME=CM",
-                   help="set an attribute to CM centimetres, e.g. height=180 (repeatable)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="change a measurement in its unit or by a percentage, e.g. stature=+5, mass=+3, "
+                        "bmi=+10%% (repeatable)")
+    p.add_argument("--target", action="append", metavar="NAME=VALUE",
+                   help="set a measurement, e.g. stature=180 (cm), bmi=22 (kg/m²), waist_girth=80 (repeatable)")
     p.add_argument("--correlated", action="store_true",
-                   help="let attributes not named follow the database's correlations (default: held)")
+                   help="let measurements not named follow the database's correlations (default: held)")
+    _measurement_options(p)
     p.add_argument("--save-reshape", help="also save the reshape stage (.npz)")
+
+
+def _measurement_options(p) -> None:
+    from ..reshape import DEFAULT_DENSITY
+
+    p.add_argument("--attributes", choices=("iso", "paper"), default="iso",
+                   help="iso: stature, mass, bmi, ISO 8559-1 girths, inseam, arm_length, shoulder_breadth "
+                        "(default); paper: the paper's six (height, weight, chest, hip, leg_length, arm_length)")
+    p.add_argument("--density", type=float, default=DEFAULT_DENSITY, metavar="KG_M3",
+                   help=f"body density for mass and BMI (default {DEFAULT_DENSITY:g} kg/m³)")
 
 
 def add_stimuli(sub) -> None:
     p = add_scan_command(sub, cmd_stimuli, output_help="output folder (created; resumed if present)",
                          force_help="make stimuli even if the fit fails its check")
     p.add_argument("--grid", action="append", metavar="NAME=START:STOP:STEP",
-                   help="centimetre changes of one attribute, e.g. height=-10:10:5 or hip=-2,0,2 (repeatable)")
+                   help="one measurement's values: changes (signed or %%), e.g. bmi=-20%%:+20%%:10%% or "
+                        "stature=-10:10:5, or targets (unsigned), e.g. bmi=18.5,22,25,30 (repeatable)")
     p.add_argument("--correlated", action="store_true", help="as for reshape")
+    _measurement_options(p)
     p.add_argument("--workers", type=int, help="local writer processes (default 2; 1 = in this process)")
     p.add_argument("--scheduler", help="Dask scheduler address; the variants are written on that cluster")
     p.add_argument("--yes", action="store_true", help="allow a grid of more than 100 variants")
