@@ -41,7 +41,7 @@ def grid(n: int):
     hips = 10 if n >= 100 else (n // 5 if n >= 10 else 1)
     heights = -(-n // hips)
     return [("height", [round(float(v), 3) for v in np.linspace(-4, 4, heights)]),
-            ("hip", [round(float(v), 3) for v in np.linspace(-1.5, 1.5, hips)])]
+            ("hip_girth", [round(float(v), 3) for v in np.linspace(-1.5, 1.5, hips)])]
 
 
 class Sampler(threading.Thread):

@@ -70,7 +70,7 @@ def main(argv=None):
         syn = make_synthetic_scan(args.seed, target_verts=args.verts, noise_mm=0.5)
         colours = _clothing_colours(syn.to_model_frame())
         trimesh.Trimesh(syn.vertices, syn.faces, vertex_colors=colours, process=False).export(scan_path)
-    grids = [parse_grid("height=-6:6:6"), parse_grid("weight=-2:2:2")]
+    grids = [parse_grid("height=-6:6:6"), parse_grid("bmi=-10%:+10%:10%")]
     rendering = StimulusRendering(views=("front", "left"), resolution=1024, look="scan",
                                   clip=None if args.clip == "none" else args.clip, duration=4.0, fps=24)
 
