@@ -8,15 +8,22 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .._progress import Progress
 from ..errors import ScapekitError
 from ..pipeline import SKELETONS
 
 SCAN_FORMATS = "scan file (.obj .ply .stl .off .glb .gltf .dae)"
 
 
-def progress(message: str) -> None:
-    """The command line's one progress callback: ``[scapekit] message`` on stdout."""
+def _line(message: str) -> None:
     print(f"[scapekit] {message}", flush=True)
+
+
+#: The command line's one progress sink: ``progress(message)`` prints ``[scapekit] message`` on
+#: stdout; passed to the library (``progress=progress``), its long loops (model build, fit,
+#: stimuli batch) draw a tqdm bar on stderr when stderr is a terminal, lines otherwise
+#: (:mod:`scapekit._progress`).
+progress = Progress(write=_line, bars="auto")
 
 
 def output_folder(path: Path) -> Path:
