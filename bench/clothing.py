@@ -67,13 +67,15 @@ BODIES = {
                   local={"stomach/stomach-pregnant-decr-incr": 0.6}),
     "curvy": dict(gender=0.0, age=40, muscle=0.4, weight=0.75, proportions=0.4, height_m=1.58,
                   local={"hip/hip-scale-horiz-decr-incr": 0.7, "buttocks/buttocks-volume-decr-incr": 0.7}),
-    # A stylised character: short upper arms and long forearms, long thighs and short shanks.
+    # A stylised character at the edge of the database's proportions (its local modifiers
+    # reach ±0.5): short upper arms and long forearms, long thighs and short shanks, broad
+    # shoulders, MakeHuman's "ideal" (heroic) proportions.
     "character": dict(gender=0.8, age=25, muscle=0.7, weight=0.3, proportions=1.0, height_m=1.90,
-                      local={"arms/measure-upperarm-length-decr-incr": -1.0,
-                             "arms/measure-lowerarm-length-decr-incr": 1.0,
-                             "legs/measure-upperleg-height-decr-incr": 1.0,
-                             "legs/measure-lowerleg-height-decr-incr": -0.8,
-                             "torso/measure-shoulder-dist-decr-incr": 0.8}),
+                      local={"arms/measure-upperarm-length-decr-incr": -0.5,
+                             "arms/measure-lowerarm-length-decr-incr": 0.5,
+                             "legs/measure-upperleg-height-decr-incr": 0.5,
+                             "legs/measure-lowerleg-height-decr-incr": -0.5,
+                             "torso/measure-shoulder-dist-decr-incr": 0.5}),
 }
 
 #: The cases: body, pose, garments, scan options. Seeds derive from the position.

@@ -130,7 +130,7 @@ plt.show()
 # bodies whose knees and elbows were centimetres off.
 #
 # This is the one cell of the notebook that reaches into the library's internals
-# (`_shoulder_yaws`), to draw the four candidates before the fit picks one. To compare them
+# (`shoulder_yaws`), to draw the four candidates before the fit picks one. To compare them
 # with the scan we turn everything back by the first yaw, so the shoulder line runs along
 # X: the front view shows the arms, the side view which way each candidate faces (the view
 # looks at the body's left side, so a body facing +Z faces the viewer's left).
@@ -139,7 +139,7 @@ plt.show()
 model = load_or_build_model(N_BODIES, progress=True)
 print(f"model: {model.n_components} shape components, {model.n_joints} joints")
 
-from scapekit.fit.fit import _shoulder_yaws  # noqa: E402  (internal: the facing hypotheses)
+from scapekit.fit.initial_pose import shoulder_yaws  # noqa: E402  (internal: the facing hypotheses)
 from scapekit.fit.solver import POSE_BONES, initial_params, posed_model  # noqa: E402
 
 jax_model = model.to_jax()
@@ -147,7 +147,7 @@ names = list(model.bone_names)
 pose_index = jnp.asarray([names.index(b) for b in POSE_BONES if b in names])
 t_pose = load_template().pose_axis_angles("t-pose", model.skeleton)[np.asarray(pose_index)]
 scale = scan.height / np.ptp(model.body()[:, 1])
-yaws = _shoulder_yaws(scan.vertices)
+yaws = shoulder_yaws(scan.vertices)
 
 
 def turn_about_y(points, angle):
@@ -292,6 +292,38 @@ display(widgets.HBox([residual_view.widget, fitted_view.widget]))
 mm = 1000 * fit.residuals
 print("scan vertices within 2 / 5 / 10 mm of M': "
       + " / ".join(f"{100 * np.mean(mm < t):.1f}%" for t in (2, 5, 10)))
+
+# %% [markdown]
+# ### Skin, garment or hair
+#
+# Clothed people are scanned in their clothes, and the body is *inside* them (Bălan & Black
+# 2008; Zhang et al. 2017, BUFF). The fit labels every scan vertex (`fit.scan_labels`: 0 skin,
+# 1 garment, 2 hair) from its signed distance to M' — farther than 8 mm outside it is cloth,
+# made coherent over the scan's edges; cloth on the head is hair — and from round
+# `label_from` on it weights the pairs on cloth asymmetrically: cloth outside the body pulls
+# it out weakly, the body poking through the cloth is pushed back strongly, skin stays
+# symmetric. The verdict says `passed with clothing` and where (`fit.quality["garments"]`).
+# This scan is bare, so it should be skin throughout. Below it, the same fit labels a
+# pretend loose shirt — the scan's torso pushed out by 25 mm — without refitting.
+
+# %%
+from scapekit.fit.labels import LABEL_NAMES, describe_garments, label_scan, signed_offsets  # noqa: E402
+from scapekit.geometry import vertex_normals  # noqa: E402
+
+label_colors = np.array([[0.86, 0.70, 0.60], [0.25, 0.42, 0.75], [0.35, 0.22, 0.12]])  # skin, garment, hair
+print(f"verdict: {fit.verdict}; labels: "
+      + ", ".join(f"{name} {100 * np.mean(fit.scan_labels == k):.1f}%" for k, name in enumerate(LABEL_NAMES)))
+offsets, _, nearest = signed_offsets(scan.vertices, fit.vertices, vertex_normals(fit.vertices, model.faces))
+torso = np.asarray(model.weights)[nearest][:, [names.index(b) for b in ("spine_01", "spine_02", "spine_03")]].sum(1) > 0.5
+shirt = scan.vertices + vertex_normals(scan.vertices, scan.faces) * (0.025 * torso)[:, None]
+offsets, _, nearest = signed_offsets(shirt, fit.vertices, vertex_normals(fit.vertices, model.faces))
+shirt_labels = label_scan(shirt, offsets, nearest, model.weights, model.bone_names, faces=scan.faces)
+print("pretend shirt: " + ", ".join(f"{name} {100 * np.mean(shirt_labels == k):.1f}%"
+                                    for k, name in enumerate(LABEL_NAMES))
+      + f"; found on: {', '.join(describe_garments(shirt_labels, nearest, model.weights, model.bone_names))}")
+display(widgets.HBox([MeshViewer(scan.vertices, scan.faces, colors=label_colors[fit.scan_labels],
+                                 width=380, height=500).widget,
+                      MeshViewer(shirt, scan.faces, colors=label_colors[shirt_labels], width=380, height=500).widget]))
 
 # %% [markdown]
 # ## 5. Grading against the truth

@@ -587,7 +587,7 @@ def _insane_scan(scan) -> str:
     """Why a loaded scan would trip the next stage (empty when it is sane)."""
     from scipy.spatial import cKDTree
 
-    from scapekit.fit.fit import _arm_hypotheses, _facing_yaws, _surface_centre
+    from scapekit.fit.initial_pose import arm_hypotheses, facing_yaws, surface_centre
 
     v, f, n = np.asarray(scan.vertices), np.asarray(scan.faces), np.asarray(scan.normals)
     if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all():
@@ -600,9 +600,9 @@ def _insane_scan(scan) -> str:
         return "loaded UVs are not finite (n, 2)"
     if scan.texture is not None:
         np.asarray(scan.texture.convert("RGBA"))  # a texture that only fails when decoded later
-    yaws = _facing_yaws(v)
-    _arm_hypotheses(v, yaws[0], ("rest", "t-pose"))
-    if not np.isfinite(_surface_centre(v)).all() or not np.isfinite(yaws).all():
+    yaws = facing_yaws(v)
+    arm_hypotheses(v, yaws[0], ("rest", "t-pose"))
+    if not np.isfinite(surface_centre(v)).all() or not np.isfinite(yaws).all():
         return "the first step of fitting gives non-finite cues"
     cKDTree(v).query(v[:5])
     return ""

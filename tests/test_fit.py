@@ -130,4 +130,5 @@ def test_fit_recovers_a_known_body_from_a_synthetic_scan(model, jm, pose_index):
     assert 1000 * d.mean() < 3.0
     assert 1000 * np.linalg.norm(np.asarray(fitted_joints) - joints, axis=1).mean() < 15.0
     assert abs(info["yaw_deg"] - np.degrees(2.0)) < 30 or abs(info["yaw_deg"] - np.degrees(2.0) + 360) < 30
-    assert history[-1]["mean_pair_mm"] < history[0]["mean_pair_mm"]
+    scored = [h["mean_pair_mm"] for h in history if "mean_pair_mm" in h]   # hypothesis and ICP rounds
+    assert scored[-1] < scored[0]

@@ -20,7 +20,7 @@ def _stats(mean=2.0, scan=1.0, body=1.0):
 
 def test_assess_passes_a_good_fit_and_names_each_failure():
     ok = assess(_stats(), np.zeros(10), 1.0, 1.7)
-    assert ok == {"passed": True, "reasons": []}
+    assert ok == {"passed": True, "verdict": "passed", "reasons": [], "garments": []}
     bad = assess(_stats(mean=40, scan=0.5, body=0.3), np.full(10, 9.0), 2.0, 3.0)
     assert not bad["passed"] and len(bad["reasons"]) == 6
     assert any("partial scan" in r for r in bad["reasons"])

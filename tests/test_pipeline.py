@@ -77,9 +77,9 @@ def test_the_stages_fit_together(run, model):
     np.testing.assert_array_equal(p.parts.faces, p.scan.faces)
     np.testing.assert_array_equal(p.parts.weights, rig.weights)
     assert reshaper.rig is rig and reshaper.fit is fit and reshaper.regression is p.regression
-    result = reshaper.reshape({"height": 2.0})
+    result = reshaper.reshape({"stature": 2.0})
     assert result.vertices.shape == (n, 3) and result.joints.shape == (model.n_joints, 3)
-    assert result.requested["height"] == pytest.approx(result.before["height"] + 2.0)
+    assert result.requested["stature"] == pytest.approx(result.before["stature"] + 2.0)
 
 
 def test_settings_are_fixed_and_checked(scan_path):
@@ -155,4 +155,4 @@ def test_the_command_line_maps_force_to_throw_false(run, model, scan_path, tmp_p
     assert not out.exists()
     assert main(["fit", str(scan_path), "-o", str(out), "--force"]) == 0
     assert out.read_bytes()[:4] == b"glTF"
-    assert "quality FAILED: a test says so" in capsys.readouterr().out
+    assert "quality FAILED (not a person): a test says so" in capsys.readouterr().out

@@ -9,6 +9,14 @@ et al. 1996 (the paper's choice), only a random tenth of the points is used each
 keeps the solve cheap and helps it out of local minima. Outliers are down-weighted with a
 Cauchy weight on the pair distance, scaled by a robust (median-based) estimate of the spread.
 
+Under clothing the weight is asymmetric (the body is inside or on the clothed surface: Bălan
+& Black 2008; Zhang et al. 2017, BUFF). Where the scan vertex of a pair is labelled garment or
+hair (``scan_labels``, :mod:`~scapekit.fit.labels`), a pair whose scan point lies *outside* the
+model — the cloth's ease — pulls weakly and saturates early (``cloth_weight``, Cauchy scale
+``cloth_scale``), while a pair whose model point lies outside the scan — the body poking
+through the cloth, which no body does — keeps a full weight with a wider Cauchy scale. Skin
+pairs stay symmetric.
+
 The pair set has a fixed size (``n_model + n_scan`` pairs, padded with zero weights), so the
 jitted solver compiles once for all rounds and all scans.
 """
@@ -41,6 +49,11 @@ class Pairs:
     distance : (n_pairs,) float array
         Pair distance in metres (before weighting).
     n_compatible : int
+    scan_index : (n_pairs,) int array or None
+        Scan point of each pair.
+    offset : (n_pairs,) float array or None
+        Signed pair offset along its normal, metres: positive where the scan point lies
+        outside the model.
     """
 
     model_index: np.ndarray
@@ -49,6 +62,8 @@ class Pairs:
     weight: np.ndarray
     distance: np.ndarray
     n_compatible: int
+    scan_index: np.ndarray | None = None
+    offset: np.ndarray | None = None
 
 
 def _sample(rng, n_points, n_wanted, fraction):
@@ -63,7 +78,8 @@ def _sample(rng, n_points, n_wanted, fraction):
 
 def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, rng, *,
                      scan_tree: cKDTree | None = None, n_model=1536, n_scan=4096,
-                     fraction=0.1, max_angle=60.0, max_distance=0.15, robust_scale=None) -> Pairs:
+                     fraction=0.1, max_angle=60.0, max_distance=0.15, robust_scale=None,
+                     scan_labels=None, cloth_weight=0.2, cloth_scale=0.008, floor=None) -> Pairs:
     """Nearest compatible pairs in both directions, a random ``fraction`` of each side.
 
     Parameters
@@ -86,6 +102,17 @@ def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, r
         Pairs farther apart than this (metres) are dropped.
     robust_scale : float, optional
         Scale of the Cauchy weight (metres); default 2.5 × 1.4826 × the median distance.
+    scan_labels : (n_scan_verts,) int array, optional
+        Skin (0) / garment (1) / hair (2) per scan point (:func:`scapekit.fit.labels.label_scan`);
+        pairs on garment or hair are weighted asymmetrically (module docstring).
+    cloth_weight, cloth_scale : float
+        Weight factor and Cauchy scale (metres) of a cloth pair whose scan point lies outside
+        the model.
+    floor : float, optional
+        Height (model-frame y) below which no body point may go: a sampled model vertex
+        beneath it is paired with the floor plane instead (point-to-plane, full weight), so
+        feet cannot sink where there is no scan to pair them with (a shoe's sole, a cropped
+        one).
 
     Returns
     -------
@@ -102,6 +129,13 @@ def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, r
     ok_ms = m_valid & (d_ms < max_distance)
     if scan_normals is not None:
         ok_ms &= np.einsum("ij,ij->i", model_normals[m_idx], scan_normals[s_near]) > cos_max
+    sunk = np.zeros(len(m_idx), bool)
+    if floor is not None:
+        sunk = m_valid & (model_vertices[m_idx, 1] < floor)
+        target_ms = np.where(sunk[:, None], model_vertices[m_idx] * [1.0, 0.0, 1.0] + [0.0, floor, 0.0], target_ms)
+        normal_ms = np.where(sunk[:, None], [0.0, 1.0, 0.0], normal_ms)
+        d_ms = np.where(sunk, floor - model_vertices[m_idx, 1], d_ms)
+        ok_ms |= sunk
 
     # scan -> model
     s_idx, s_valid = _sample(rng, len(scan_points), n_scan, fraction)
@@ -112,14 +146,29 @@ def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, r
         ok_sm &= np.einsum("ij,ij->i", model_normals[m_near], scan_normals[s_idx]) > cos_max
 
     model_index = np.concatenate([m_idx, m_near])
+    scan_index = np.concatenate([s_near, s_idx])
     target = np.concatenate([target_ms, scan_points[s_idx]])
     normal = np.concatenate([normal_ms, model_normals[m_near]])
     distance = np.concatenate([d_ms, d_sm])
     ok = np.concatenate([ok_ms, ok_sm])
+    offset = np.einsum("ij,ij->i", target - model_vertices[model_index], normal)
 
+    cloth = np.zeros(len(ok), bool) if scan_labels is None else np.asarray(scan_labels)[scan_index] > 0
+    floor_pair = np.concatenate([sunk, np.zeros(len(s_idx), bool)])
+    cloth &= ~floor_pair
+    skin = ok & ~cloth & ~floor_pair
     if robust_scale is None:
-        robust_scale = 2.5 * 1.4826 * (np.median(distance[ok]) if ok.any() else max_distance)
+        spread = distance[skin] if skin.sum() >= 50 else distance[ok]
+        robust_scale = 2.5 * 1.4826 * (np.median(spread) if len(spread) else max_distance)
         robust_scale = max(robust_scale, 1e-3)
-    weight = np.where(ok, 1.0 / (1.0 + (distance / robust_scale) ** 2), 0.0)
+    weight = 1.0 / (1.0 + (distance / robust_scale) ** 2)
+    if cloth.any():
+        outside = offset > 0
+        eased = cloth_weight / (1.0 + (distance / cloth_scale) ** 2)
+        through = 1.0 / (1.0 + (distance / (2.0 * robust_scale)) ** 2)
+        weight = np.where(cloth, np.where(outside, eased, through), weight)
+    weight = np.where(floor_pair, 1.0, weight)
+    weight = np.where(ok, weight, 0.0)
     return Pairs(model_index=model_index.astype(np.int32), target=target, normal=normal,
-                 weight=weight, distance=distance, n_compatible=int(ok.sum()))
+                 weight=weight, distance=distance, n_compatible=int(ok.sum()),
+                 scan_index=scan_index.astype(np.int64), offset=offset)

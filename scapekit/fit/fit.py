@@ -6,15 +6,25 @@ a loaded :class:`~scapekit.scan.Scan` and records the scan↔model transform. St
 1. **Initial pose from the scan itself.** The scan arrives upright (the loader finds the up
    axis and puts the soles on y = 0). The widest horizontal direction of the upper body is
    the shoulder line, which leaves the facing direction ambiguous by 180°: the feet, which
-   point forward, settle it (:func:`_facing_yaws`). The arms may hang (A-pose) or spread
-   (T-pose): the span along the shoulder line settles that (:func:`_arm_hypotheses`). What
-   the cues leave open (cropped feet, half-raised arms) is tried: each remaining hypothesis
-   gets a few stiff rounds and the one whose pairs agree best wins. Every start is the mean
-   shape at scale 1, centred on the scan by surface (:func:`_surface_centre`). This replaces
-   the paper's skeleton extraction with cues measured on every benchmark scan.
+   point forward, settle it (:func:`facing_yaws`). The arms may hang, touch the thighs or
+   the hips, or spread anywhere up to a T; the legs may stand apart: a set of starting poses
+   (:func:`pose_candidates`: arms at 20–90° from the vertical, the template's A-pose, hands
+   on the hips; legs together or apart) is ranked by how well each, on the mean body scaled
+   to the scan's height, overlaps the scan (a truncated two-way nearest-point distance,
+   :func:`_overlap`), and the best one or two per facing get a few stiff rounds; the one whose
+   pairs agree best wins. Every start is the mean shape at scale 1, centred on the scan by
+   surface (:func:`surface_centre`). This replaces the paper's skeleton extraction with cues
+   measured on every benchmark scan.
 2. **ICP rounds.** Nearest compatible pairs in both directions (random tenth, robust weights),
    then the pose step and the shape step of eq. 5 in alternation, until the mean pair
    distance stops improving or the round limit is hit. Each round is recorded.
+3. **Under clothing.** From round ``label_from`` on, every ``label_every`` rounds, each scan
+   vertex is labelled skin, garment or hair from its signed offset to the current body
+   (:func:`scapekit.fit.labels.label_scan`), and pairs on garment and hair are weighted
+   asymmetrically (the body inside the cloth: :func:`~scapekit.fit.correspondences.compatible_pairs`).
+   The shape step keeps the skeleton's proportions inside the database's range
+   (:mod:`scapekit.fit.skeleton`). A bare scan has no vertex beyond ``garment_mm`` of its fit,
+   gets no garment label, and is fitted exactly as without these steps.
 """
 
 from __future__ import annotations
@@ -29,6 +39,10 @@ from scipy.spatial import cKDTree
 from .._progress import as_progress, steps
 from ..geometry import vertex_normals
 from .correspondences import Pairs, compatible_pairs
+from .initial_pose import facing_yaws, pose_candidates, surface_centre
+from .labels import label_scan, scan_graph, signed_offsets
+from .report import fit_stats, unexplained_parts
+from .stage import surface_offsets
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
                      sparse_weights)
 
@@ -56,7 +70,34 @@ class FitOptions:
     shape_damping: float = 20.0
     seed: int = 0
     weights: FitWeights = field(default_factory=FitWeights)
-    hypotheses: tuple[str, ...] = ("rest", "t-pose")
+    #: starting poses ranked by overlap (:func:`pose_candidates`); ``("rest", "t-pose")``
+    #: restricts them to those two.
+    hypotheses: tuple[str, ...] = ("rest", "t-pose", "a10", "a25", "a60", "a75", "hands-hips")
+    #: try the legs apart too (each arm pose with the thighs 12° out)
+    legs_apart: bool = True
+    #: label scan vertices skin / garment / hair and fit garments asymmetrically
+    clothing: bool = True
+    label_from: int = 8
+    label_every: int = 3
+    #: a scan vertex farther outside the body than this (mm) is cloth
+    garment_mm: float = 8.0
+    #: how much cloth outside the body pulls it out (a weight factor on its pairs) and within
+    #: what distance (Cauchy scale, metres): where a garment rests on the body, not where it
+    #: hangs away (:func:`~scapekit.fit.correspondences.compatible_pairs`)
+    cloth_weight: float = 0.2
+    cloth_scale: float = 0.008
+    #: keep segment-length ratios inside the database's range (:mod:`scapekit.fit.skeleton`)
+    segment_prior: bool = True
+    #: after the starts, move the global scale's share of the size into β (the database's
+    #: proportions for the scan's stature, :meth:`_Fitter.scale_into_shape`)
+    scale_into_shape: bool = True
+    #: the β prior's gain relaxes from 100 by half each round down to this
+    prior_floor: float = 1.0
+    #: log-scale prior of the rounds after that (the starts use ``weights.scale``)
+    rounds_scale_sigma: float = 0.015
+    #: body points may go this far (metres) below the scan's lowest point, no farther; None:
+    #: no floor (a scan under 1 m tall has none)
+    floor_margin: float | None = 0.02
 
 
 def _pairs_arrays(pairs: Pairs, dtype):
@@ -64,70 +105,26 @@ def _pairs_arrays(pairs: Pairs, dtype):
             jnp.asarray(pairs.normal, dtype), jnp.asarray(pairs.weight, dtype))
 
 
-def _shoulder_yaws(points):
-    """Yaw angles that put the model's left–right (X) axis along the scan's shoulder line."""
-    y = points[:, 1]
-    top = y.max()
-    band = points[(y > 0.6 * top) & (y < 0.85 * top)]
-    if len(band) < 10:
-        band = points
-    xz = band[:, [0, 2]] - band[:, [0, 2]].mean(axis=0)
-    _, vecs = np.linalg.eigh(xz.T @ xz)
-    major = vecs[:, -1]                      # (x, z) of the widest direction
-    phi = np.arctan2(-major[1], major[0])    # rotation about +Y taking X onto it
-    return [phi, phi + np.pi]
-
-
-def _facing_yaws(points, min_offset=0.015):
-    """The shoulder-line yaws, the likelier facing first; only that one when the feet are clear.
-
-    Feet point forward: the slab of the scan under 4% of its height (the feet) has its
-    centroid in front of the slab at 8–20% (the shins) — by 20–100 mm on every benchmark
-    scan, always on the correct side. When the offset is smaller than ``min_offset`` (feet
-    cropped away, a scan from the knees up) both facings are kept as hypotheses.
-    """
-    yaws = _shoulder_yaws(points)
-    y = points[:, 1]
-    height = np.ptp(y)
-    feet = points[y < y.min() + 0.04 * height]
-    shins = points[(y > y.min() + 0.08 * height) & (y < y.min() + 0.2 * height)]
-    if len(feet) < 20 or len(shins) < 20:
-        return yaws
-    front = np.array([np.sin(yaws[0]), 0.0, np.cos(yaws[0])])  # model +Z turned by the yaw
-    offset = float((feet @ front).mean() - (shins @ front).mean())
-    ordered = yaws if offset >= 0 else yaws[::-1]
-    return ordered[:1] if abs(offset) >= min_offset else ordered
-
-
-def _arm_hypotheses(points, yaw, hypotheses):
-    """Arms spread (T-pose) or down, judged from the span along the shoulder line.
-
-    Arm span is about a person's height; hanging arms (the template's A-pose) span ~0.6 of
-    it. Clear cases get one hypothesis, ambiguous ones (0.7–0.85) both.
-    """
-    axis = np.array([np.cos(yaw), 0.0, -np.sin(yaw)])
-    span = np.ptp(points @ axis) / max(np.ptp(points[:, 1]), 1e-9)
-    if span > 0.85 and "t-pose" in hypotheses:
-        return ("t-pose",)
-    if span < 0.7:
-        return ("rest",)
-    return hypotheses
-
-
-def _surface_centre(points, cell=0.02):
-    """Centre of the surface a point set samples, independent of its sampling density.
-
-    The mean of the occupied cells of a 2 cm grid: a scan's vertices are spread by area, the
-    template's crowd on the head and hands (a third of them are the head's), so plain vertex
-    means differ by ~15 cm vertically on the same body.
-    """
-    cells = np.unique(np.floor(np.asarray(points) / cell).astype(np.int64), axis=0)
-    return (cells.mean(axis=0) + 0.5) * cell
+def _overlap(fitter, yaw, pose, cap=0.1):
+    """How badly a start overlaps the scan: the mean body in ``pose``, turned by ``yaw``,
+    scaled to the scan's height and centred on it by surface; the mean of the two-way
+    nearest-point distances (metres, each truncated at ``cap``) over a fixed sample of each."""
+    params = initial_params(fitter.jm, len(fitter.pose_bones), yaw=yaw, pose=pose, dtype=fitter.dtype)
+    v, _ = fitter.posed(params)
+    scale = np.ptp(fitter.points[:, 1]) / max(np.ptp(v[:, 1]), 1e-6)
+    v = (v - surface_centre(v)) * scale + fitter.centre
+    d_model = np.minimum(fitter.tree.query(v[fitter.model_sample], distance_upper_bound=cap)[0], cap)
+    d_scan = np.minimum(cKDTree(v).query(fitter.scan_sample, distance_upper_bound=cap)[0], cap)
+    return float(d_model.mean() + d_scan.mean())
 
 
 class _Fitter:
-    def __init__(self, model, points, normals, options: FitOptions, pose_init, tree=None):
+    def __init__(self, model, points, normals, options: FitOptions, pose_init, tree=None, faces=None):
         self.options = options
+        self.model = model
+        self.scan_faces = faces
+        self.labels = None
+        self._graph = None
         self.jm = model.to_jax()
         self.faces = np.asarray(model.faces)
         self.dtype = self.jm.mean_vertices.dtype
@@ -138,7 +135,11 @@ class _Fitter:
         self.points = np.asarray(points, dtype=np.float64)
         self.normals = None if normals is None else np.asarray(normals, dtype=np.float64)
         self.tree = cKDTree(self.points) if tree is None else tree
-        self.centre = _surface_centre(self.points)
+        self.centre = surface_centre(self.points)
+        # a whole standing body has its soles on the scan's lowest point (the loader puts it
+        # at y = 0): the body's feet may not sink below it (a cropped sole, a shoe's)
+        lowest, tall = float(self.points[:, 1].min()), float(np.ptp(self.points[:, 1]))
+        self.floor = lowest - options.floor_margin if options.floor_margin is not None and tall > 1.0 else None
         self.rng = np.random.default_rng(options.seed)
         self.pose_init = pose_init
         self.height = float(np.ptp(model.body()[:, 1]))
@@ -155,19 +156,56 @@ class _Fitter:
         self.pose_sigma = np.asarray(sigma)
         index, value = sparse_weights(model.weights)
         self.w_sparse = (jnp.asarray(index), jnp.asarray(value, self.dtype))
+        sample = np.random.default_rng(options.seed + 1)
+        self.model_sample = sample.choice(len(model.mean_vertices), min(2000, len(model.mean_vertices)), replace=False)
+        self.scan_sample = self.points[sample.choice(len(self.points), min(3000, len(self.points)), replace=False)]
+        # stature is linear in β: the rest body's top-of-head minus sole height
+        mean = np.asarray(model.mean_vertices)
+        top, sole = int(np.argmax(mean[:, 1])), int(np.argmin(mean[:, 1]))
+        basis = np.asarray(model.basis)
+        self.stature = (float(mean[top, 1] - mean[sole, 1]), basis[:, top, 1] - basis[:, sole, 1])
+        self.segments = None
+        if options.segment_prior:
+            from .skeleton import database_ranges
+
+            ranges = database_ranges(model)
+            if ranges is not None:
+                index, low, high, _ = ranges
+                self.segments = (jnp.asarray(index), jnp.asarray(low, self.dtype), jnp.asarray(high, self.dtype))
 
     def posed(self, params):
         v, j = posed_model(self.jm, self.pose_index, params)
         return np.asarray(v, dtype=np.float64), np.asarray(j, dtype=np.float64)
 
-    def pairs(self, params, fraction=None):
+    def pairs(self, params, fraction=None, deflate=False):
+        """The round's pairs; ``deflate``: cloth outside the body does not pull at all (the
+        round after new labels, so the body shrinks back under the cloth it had swollen into)."""
         v, _ = self.posed(params)
         return compatible_pairs(
             v, vertex_normals(v, self.faces), self.points, self.normals, self.rng,
             scan_tree=self.tree, n_model=self.options.n_model_pairs,
             n_scan=self.options.n_scan_pairs, fraction=fraction or self.options.fraction,
-            max_angle=self.options.max_angle,
+            max_angle=self.options.max_angle, scan_labels=self.labels,
+            cloth_weight=0.0 if deflate else self.options.cloth_weight, cloth_scale=self.options.cloth_scale,
+            floor=self.floor,
         )
+
+    @property
+    def graph(self):
+        if self._graph is None:
+            self._graph = scan_graph(self.points, self.scan_faces)
+        return self._graph
+
+    def relabel(self, params):
+        """Label the scan skin / garment / hair against the current body (None: all skin)."""
+        v, _ = self.posed(params)
+        offsets, _, nearest = signed_offsets(self.points, v, vertex_normals(v, self.faces))
+        labels = label_scan(self.points, offsets, nearest, self.model.weights, self.model.bone_names,
+                            graph=self.graph, garment_mm=self.options.garment_mm)
+        before = 0 if self.labels is None else int((self.labels > 0).sum())
+        self.labels = labels if (labels > 0).any() else None
+        grew = int((labels > 0).sum()) > before + 0.002 * len(labels)
+        return labels, grew
 
     def start(self, yaw, arms):
         # Height is mostly β's job (the first component is overall size); the global scale
@@ -179,12 +217,30 @@ class _Fitter:
         if arms != "rest":
             params["pose"] = jnp.asarray(self.pose_init[arms], self.dtype)
         v, _ = self.posed(params)
-        params["translation"] = jnp.asarray(centre - _surface_centre(v), self.dtype)
+        params["translation"] = jnp.asarray(centre - surface_centre(v), self.dtype)
         return params
 
-    def pose_round(self, params, stiffness=1.0):
+    def scale_into_shape(self, params):
+        """The global scale's share of the body's size moved into β: the least-norm change of
+        β (the likeliest, under the PCA prior) that gives the rest body the stature the scale
+        gave it, the scale reset to 1 and the body re-centred. The start's mean shape can only
+        reach a tall or short scan by scaling it whole, which scales every segment alike; β
+        has the database's proportions for that stature, so the rounds start from them (on a
+        1.9 m character the scaled mean put the knees 5 cm low, fitting the surface as well)."""
+        h0, g = self.stature
+        betas = np.asarray(params["betas"], dtype=np.float64)
+        s = float(np.exp(params["log_scale"]))
+        height = h0 + g @ betas
+        v_before, _ = self.posed(params)
+        betas = betas + g * (s * height - height) / (g @ g)
+        out = {**params, "betas": jnp.asarray(betas, self.dtype), "log_scale": jnp.zeros_like(params["log_scale"])}
+        v, _ = self.posed(out)
+        out["translation"] = params["translation"] + jnp.asarray(surface_centre(v_before) - surface_centre(v), self.dtype)
+        return out
+
+    def pose_round(self, params, stiffness=1.0, deflate=False):
         """One ICP round's pose step; ``stiffness`` < 1 tightens the pose prior (coarse start)."""
-        pairs = self.pairs(params)
+        pairs = self.pairs(params, deflate=deflate)
         sigma = jnp.asarray(self.pose_sigma * stiffness, self.dtype)
         params, _ = solve_pose(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype),
                                self.w_sparse, self.options.weights, self.options.pose_steps, sigma)
@@ -193,7 +249,8 @@ class _Fitter:
     def shape_round(self, params, pairs, prior_gain=1.0, damping=0.0):
         return solve_shape(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype),
                            self.w_sparse, self.options.weights,
-                           jnp.asarray(prior_gain, self.dtype), jnp.asarray(damping, self.dtype))
+                           jnp.asarray(prior_gain, self.dtype), jnp.asarray(damping, self.dtype),
+                           self.segments)
 
 
 def _score(pairs: Pairs):
@@ -205,7 +262,7 @@ def _score(pairs: Pairs):
 
 
 def fit_points(model, points, normals=None, *, options: FitOptions | None = None,
-               pose_init: dict | None = None, progress=None, tree=None):
+               pose_init: dict | None = None, progress=None, tree=None, faces=None):
     """Fit M(θ, β) to scan points in the model frame (Y up, soles near y = 0).
 
     Parameters
@@ -215,9 +272,13 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     normals : (n_scan_verts, 3) float array or None
     options : FitOptions
     pose_init : dict of str -> (n_pose_bones, 3) array
-        Arm-pose hypotheses besides ``"rest"`` (e.g. ``"t-pose"``).
+        Starting poses besides ``"rest"``: ``"t-pose"`` (the model's own) joins
+        :func:`pose_candidates`; others are tried as given.
     tree : scipy.spatial.cKDTree, optional
         A k-d tree of ``points``, if the caller has one (built here otherwise).
+    faces : (n_scan_faces, 3) int array, optional
+        The scan's triangles: the neighbourhoods the skin / garment labels are smoothed over
+        (a point cloud uses its nearest neighbours).
 
     Returns
     -------
@@ -232,59 +293,98 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
 
     enable_compilation_cache()
     options = options or FitOptions()
-    fitter = _Fitter(model, points, normals, options, pose_init or {}, tree)
+    fitter = _Fitter(model, points, normals, options, dict(pose_init or {}), tree, faces)
     history = []
     tic = time.perf_counter()
 
-    # 1. hypotheses: facing (2) x arms
+    # 1. hypotheses: facing (1-2) x the starting poses that overlap the scan best
     trials = []
-    yaws = _facing_yaws(fitter.points)
-    arms_options = _arm_hypotheses(fitter.points, yaws[0], options.hypotheses)
-    arms_options = [a for a in arms_options if a == "rest" or a in fitter.pose_init]
-    with steps(progress, total=len(yaws) * len(arms_options) + options.max_rounds,
-               desc="fitting", unit="step") as step:
-        return _fit_rounds(fitter, options, yaws, arms_options, trials, history, tic, step)
+    yaws = facing_yaws(fitter.points)
+    starts = _ranked_starts(fitter, model, yaws, options, history)
+    with steps(progress, total=len(starts) + options.max_rounds, desc="fitting", unit="step") as step:
+        return _fit_rounds(fitter, options, starts, trials, history, tic, step)
 
 
-def _fit_rounds(fitter, options, yaws, arms_options, trials, history, tic, step):
+def _ranked_starts(fitter, model, yaws, options, history):
+    """``(yaw, pose name)`` starts to try: per facing the pose with the best overlap, and the
+    rest pose."""
+    extra = {k: v for k, v in fitter.pose_init.items() if k != "t-pose"}
+    candidates = pose_candidates(model, pose_bones(list(model.bone_names)), fitter.pose_init.get("t-pose"),
+                                 names=options.hypotheses, legs_apart=options.legs_apart)
+    fitter.pose_init.update(candidates)
+    starts = []
+    for yaw in yaws:
+        ranked = sorted((_overlap(fitter, yaw, fitter.pose_init[n]), n) for n in (*candidates, *extra))
+        history.append({"stage": "starts", "yaw_deg": float(np.degrees(yaw)),
+                        "overlap_mm": {n: 1000 * o for o, n in ranked}})
+        starts.append((yaw, ranked[0][1]))
+        # the template's own A-pose is always tried too: it is where most scans start from,
+        # and the overlap of a mean body is a coarse cue on a body far from the mean
+        if ranked[0][1] != "rest" and "rest" in candidates:
+            starts.append((yaw, "rest"))
+    return starts
+
+
+def _fit_rounds(fitter, options, starts, trials, history, tic, step):
     """The hypothesis trials and the pose/shape rounds of :func:`fit_points`; ``step`` is
     called once per trial and per round."""
-    for yaw in yaws:
-        for arms in arms_options:
-            params = fitter.start(yaw, arms)
-            for r in range(options.hypothesis_rounds):
-                params, pairs = fitter.pose_round(params, stiffness=0.3)
-                # β explains height and build, held close to the mean while pairs are rough
-                params = fitter.shape_round(params, pairs, prior_gain=100.0)
-            score, share = _score(fitter.pairs(params))
-            history.append({"stage": "hypothesis", "yaw_deg": float(np.degrees(yaw)), "arms": arms,
-                            "mean_pair_mm": score, "compatible": share})
-            trials.append((score / max(share, 1e-3), params, yaw, arms))
-            step(f"hypothesis yaw {np.degrees(yaw):6.1f}°, arms {arms:7s}: "
-                 f"{score:.1f} mm mean pair distance, {100 * share:.0f}% compatible")
+    for yaw, arms in starts:
+        params = fitter.start(yaw, arms)
+        params["pose_mean"] = params["pose"]  # stiff about the start, not about the rest pose
+        for r in range(options.hypothesis_rounds):
+            params, pairs = fitter.pose_round(params, stiffness=0.3)
+            # β explains height and build, held close to the mean while pairs are rough
+            params = fitter.shape_round(params, pairs, prior_gain=100.0)
+        params["pose_mean"] = jnp.zeros_like(params["pose"])
+        score, share = _score(fitter.pairs(params))
+        history.append({"stage": "hypothesis", "yaw_deg": float(np.degrees(yaw)), "arms": arms,
+                        "mean_pair_mm": score, "compatible": share})
+        trials.append((score / max(share, 1e-3), params, yaw, arms))
+        step(f"hypothesis yaw {np.degrees(yaw):6.1f}°, pose {arms:12s}: "
+             f"{score:.1f} mm mean pair distance, {100 * share:.0f}% compatible")
     trials.sort(key=lambda t: t[0])
     _, params, yaw, arms = trials[0]
+    if options.scale_into_shape:
+        params = fitter.scale_into_shape(params)
+        # from here β carries the stature: the global scale only absorbs what it cannot
+        params["scale_sigma"] = jnp.asarray(options.rounds_scale_sigma, fitter.dtype)
     hypothesis_s = time.perf_counter() - tic
 
-    # 2. alternate pose and shape
+    # 2. alternate pose and shape; under clothing, label the scan and fit the cloth asymmetrically
     previous = np.inf
     stalled = 0
+    relabelled = -10
+    deflating = 0
     for round_ in range(options.max_rounds):
+        deflate = deflating > 0
+        deflating -= 1
+        if (options.clothing and round_ >= options.label_from
+                and (round_ - options.label_from) % options.label_every == 0):
+            had = fitter.labels
+            labels, grew = fitter.relabel(params)
+            if grew:  # two rounds in which the new cloth does not pull the body out
+                deflate, deflating = True, 1
+            if grew or (had is not None and fitter.labels is None):
+                relabelled, stalled, previous = round_, 0, np.inf  # the weights changed: start afresh
+            history.append({"stage": "labels", "round": round_, "garment": float(np.mean(labels == 1)),
+                            "hair": float(np.mean(labels == 2))})
         # coarse to fine: a stiff skeleton first, so the body turns and scales as a whole
-        params, pairs = fitter.pose_round(params, stiffness=min(1.0, 0.4 + 0.15 * round_))
-        gain = max(1.0, 100.0 * 0.5 ** round_)   # the β prior relaxes as the pairs settle
+        params, pairs = fitter.pose_round(params, stiffness=min(1.0, 0.4 + 0.15 * round_), deflate=deflate)
+        gain = max(options.prior_floor, 100.0 * 0.5 ** round_)   # the β prior relaxes as the pairs settle
         params = fitter.shape_round(params, pairs, prior_gain=gain, damping=options.shape_damping)
         score, share = _score(pairs)
-        history.append({"stage": "fit", "round": round_, "mean_pair_mm": score, "compatible": share})
+        history.append({"stage": "fit", "round": round_, "mean_pair_mm": score, "compatible": share,
+                        "scale": float(np.exp(params["log_scale"]))})
         step(f"round {round_ + 1:2d}: {score:.2f} mm mean pair distance, "
              f"{100 * share:.0f}% pairs compatible")
         stalled = stalled + 1 if previous - score < options.tolerance_mm else 0
         previous = min(previous, score)
-        if round_ + 1 >= options.min_rounds and stalled >= 2 and score < options.converged_mm:
+        if (round_ + 1 >= options.min_rounds and stalled >= 2 and score < options.converged_mm
+                and round_ >= relabelled + 2):
             break
     info = {"yaw_deg": float(np.degrees(yaw)), "arms": arms, "pose_bones": fitter.pose_bones,
             "hypothesis_s": hypothesis_s, "fit_s": time.perf_counter() - tic - hypothesis_s,
-            "rounds": round_ + 1}
+            "rounds": round_ + 1, "clothed_rounds": int(fitter.labels is not None) * (round_ + 1 - max(relabelled, 0))}
     return params, history, info
 
 
@@ -301,12 +401,16 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     Returns
     -------
     Fit
+        With ``scan_labels`` (skin / garment / hair per scan vertex, from the exact signed
+        distance to M') and the verdict of :func:`scapekit.fit.stage.assess`.
     """
     from ..assets import load_template
     from ..errors import BadInputError
     from ..model import load_or_build_model
+    from .labels import describe_garments
+    from .skeleton import skeleton_report
     from .solver import posed_model
-    from .stage import Fit, assess, surface_distances
+    from .stage import Fit, assess
 
     progress = as_progress(progress)
     model = model or load_or_build_model(progress=progress)
@@ -325,31 +429,33 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
         pose_init["t-pose"] = np.asarray(full)[[names.index(b) for b, _ in pose_bones(names)]]
     tic = time.perf_counter()
     tree = cKDTree(points)
+    options = options or FitOptions()
+    faces = None if scan.is_point_cloud else np.asarray(scan.faces)
     params, history, info = fit_points(model, points, normals, options=options,
-                                       pose_init=pose_init, progress=progress, tree=tree)
+                                       pose_init=pose_init, progress=progress, tree=tree, faces=faces)
     jm = model.to_jax()
     pose_index = jnp.asarray([names.index(b) for b in info["pose_bones"]])
     vertices, joints = posed_model(jm, pose_index, params)
     vertices = np.asarray(vertices, dtype=np.float64)
     joints = np.asarray(joints, dtype=np.float64)
 
-    residuals = surface_distances(points, vertices, model.faces)
-    body_to_scan = tree.query(vertices)[0]
-    stats = {
-        "mean_mm": 1000 * float(residuals.mean()),
-        "rms_mm": 1000 * float(np.sqrt(np.mean(residuals**2))),
-        "p95_mm": 1000 * float(np.percentile(residuals, 95)),
-        "max_mm": 1000 * float(residuals.max()),
-        "scan_coverage": float(np.mean(residuals < 0.03)),
-        "body_coverage": float(np.mean(body_to_scan < 0.03)),
-    }
+    offsets, nearest = surface_offsets(points, vertices, model.faces)
+    residuals = np.abs(offsets)
+    labels = np.zeros(len(points), np.int8)
+    if options.clothing:
+        labels = label_scan(points, offsets, nearest, model.weights, names, faces=faces,
+                            garment_mm=options.garment_mm)
+    stats, explained = fit_stats(residuals, offsets, labels, vertices, model.faces, points, tree, nearest, normals)
     full_pose = np.zeros((model.n_joints, 3))
     full_pose[np.asarray(pose_index)] = np.asarray(params["pose"])
     from scipy.spatial.transform import Rotation
 
     scale = float(np.exp(params["log_scale"]))
     betas = np.asarray(params["betas"], dtype=np.float64)
-    quality = assess(stats, betas, scale, float(np.ptp(vertices[:, 1])))
+    garments = describe_garments(labels, nearest, model.weights, names)
+    found = unexplained_parts(points, faces, explained, joints, names)
+    quality = assess(stats, betas, scale, float(np.ptp(vertices[:, 1])), garments=garments,
+                     skeleton=skeleton_report(model, betas), found=found)
     info["total_s"] = time.perf_counter() - tic
     frame = scan.frame
     return Fit(
@@ -361,5 +467,5 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
         history=history,
         scan_frame={"scale": float(frame.scale), "rotation": np.asarray(frame.rotation),
                     "translation": np.asarray(frame.translation)},
-        info=info,
+        info=info, scan_labels=labels,
     )

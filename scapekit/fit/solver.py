@@ -92,6 +92,9 @@ class FitWeights:
         detail (measured: knees 8 cm off on a T-pose scan fitting the surface to 2 mm).
     scale : log-units — global scale prior.
     betas : standard deviations — β prior scale (1 = the PCA variances).
+    segment : ratio units — scale of the segment-length prior (upper arm / forearm, thigh /
+        shank, left / right), a hinge that only acts outside the database's range
+        (:mod:`scapekit.fit.skeleton`).
     """
 
     data: float = 0.004
@@ -101,6 +104,7 @@ class FitWeights:
     hinge: float = 0.08
     scale: float = 0.05
     betas: float = 1.0
+    segment: float = 0.004
 
 
 def sparse_weights(weights, k=None):
@@ -117,13 +121,19 @@ def sparse_weights(weights, k=None):
 
 def initial_params(model: MorphableModel, n_pose: int, *, yaw=0.0, translation=(0.0, 0.0, 0.0),
                    scale=1.0, pose=None, dtype=jnp.float32):
-    """A starting point: rest pose, mean shape, a rotation about the vertical by ``yaw``."""
+    """A starting point: rest pose, mean shape, a rotation about the vertical by ``yaw``.
+
+    ``pose_mean`` (the centre of θ's prior, not solved for) is the rest pose, zeros;
+    ``scale_sigma`` (log(s)'s prior scale, not solved for) is ``FitWeights().scale``.
+    """
     return {
         "rotation": jnp.asarray([0.0, yaw, 0.0], dtype),
         "translation": jnp.asarray(translation, dtype),
         "log_scale": jnp.asarray(np.log(scale), dtype),
         "pose": jnp.zeros((n_pose, 3), dtype) if pose is None else jnp.asarray(pose, dtype),
         "betas": jnp.zeros(model.n_components, dtype),
+        "pose_mean": jnp.zeros((n_pose, 3), dtype),
+        "scale_sigma": jnp.asarray(FitWeights().scale, dtype),
     }
 
 
@@ -168,7 +178,11 @@ def _pose_residuals(y, args):
     blended = weights_rows @ transforms
     p = jnp.einsum("nab,nb->na", blended[:, :9].reshape(-1, 3, 3), rest) + blended[:, 9:]
     p = _place(params, p)
-    priors = [(params["pose"] / pose_sigma).ravel(), jnp.atleast_1d(params["log_scale"]) / w.scale]
+    # θ's prior is centred on ``pose_mean`` (zeros, the rest pose, but for a start's first
+    # stiff rounds, which keep near the start)
+    mean = params.get("pose_mean", 0.0)
+    scale_sigma = params.get("scale_sigma", w.scale)  # log(s)'s prior scale, when a round sets it
+    priors = [((params["pose"] - mean) / pose_sigma).ravel(), jnp.atleast_1d(params["log_scale"] / scale_sigma)]
     return jnp.concatenate([_pair_residuals(p, pairs, w)] + priors)
 
 
@@ -203,10 +217,28 @@ def solve_pose(model: MorphableModel, pose_index, params, pairs, w_sparse, weigh
     return {**params, **sol.value}, sol.stats["num_steps"]
 
 
+def segment_ratios(model: MorphableModel, betas, index):
+    """Ratios ``|h_a − h_b| / |h_c − h_d|`` of the rest joints h(β), one per row of ``index``."""
+    joints = model.mean_joints + jnp.tensordot(betas, model.joint_basis, axes=1)
+    length = lambda a, b: jnp.linalg.norm(joints[a] - joints[b], axis=-1)  # noqa: E731
+    return length(index[:, 0], index[:, 1]) / length(index[:, 2], index[:, 3])
+
+
+def _segment_rows(model, betas, segments, sigma):
+    """Rows (A, r) of the segment-length hinge, linear in the new β about the current one."""
+    index, low, high = segments
+    ratio = segment_ratios(model, betas, index)
+    grad = jax.jacfwd(segment_ratios, argnums=1)(model, betas, index)        # (n_ratios, K)
+    target = jnp.clip(ratio, low, high)
+    active = (ratio != target).astype(betas.dtype) / sigma
+    # residual = active · (ratio + grad · (β_new − β) − target)
+    return active[:, None] * grad, active * (ratio - grad @ betas - target)
+
+
 @saved_program
 @eqx.filter_jit
 def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weights: FitWeights,
-                prior_gain=1.0, damping=0.0):
+                prior_gain=1.0, damping=0.0, segments=None):
     """Shape step of eq. 5: β and the translation with θ fixed — a linear least squares.
 
     For fixed θ the bone rotations R_l are fixed, V'(β) = V̄ + Bβ and the joints
@@ -218,6 +250,13 @@ def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weig
     ``prior_gain`` multiplies the β prior and ``damping`` adds ``damping · ||β − β_prev||²``
     (a trust region); both are arrays, so a schedule over rounds does not recompile. Early
     rounds, whose pairs are still partly wrong, use a strong prior so β cannot run away.
+
+    ``segments`` = ``(index, low, high)`` adds the segment-length prior: ratio k is
+    ``|h_a − h_b| / |h_c − h_d|`` of the rest joints h(β) (``index[k] = (a, b, c, d)``, an
+    (n_ratios, 4) int array), and where it lies outside ``[low_k, high_k]`` (the database's
+    range) a residual ``(r_k(β) − bound) / weights.segment``, linearised at the current β,
+    pulls it back. Inside the range it costs nothing, so bodies the database explains are
+    fitted as before.
     """
     index = pairs[0]
     betas = params["betas"]
@@ -263,6 +302,10 @@ def solve_shape(model: MorphableModel, pose_index, params, pairs, w_sparse, weig
     point_r = ws[:, None] * (P0 - target)
     A = jnp.concatenate([plane_A, point_A.reshape(-1, n_comp + 3)], axis=0)
     r0 = jnp.concatenate([plane_r, point_r.ravel()])
+    if segments is not None:
+        seg_A, seg_r = _segment_rows(model, betas, segments, weights.segment)
+        A = jnp.concatenate([A, jnp.concatenate([seg_A, jnp.zeros((len(seg_r), 3), A.dtype)], axis=1)], axis=0)
+        r0 = jnp.concatenate([r0, seg_r])
     gain = jnp.asarray(prior_gain, betas.dtype)
     damp = jnp.asarray(damping, betas.dtype)
     prior = jnp.zeros(n_comp + 3, betas.dtype).at[:n_comp].set(gain / weights.betas**2 + damp)

@@ -12,7 +12,12 @@ from ..errors import QualityError
 #: 2: every field stored by :class:`scapekit._stage.Stage` (``scan_frame``'s arrays as arrays)
 SCHEMA_VERSION = 2
 
-__all__ = ["Fit", "surface_distances", "assess"]
+__all__ = ["Fit", "surface_distances", "surface_offsets", "assess", "VERDICTS"]
+
+#: The verdicts of :func:`assess`: the first two pass.
+VERDICTS = ("passed", "passed with clothing", "partial scan", "not a person")
+#: Farthest a garment lies outside the body (metres): a skirt's hem, a loose coat.
+CLOTH_MAX = 0.15
 
 
 def surface_distances(points, vertices, faces):
@@ -23,6 +28,37 @@ def surface_distances(points, vertices, faces):
                                                np.asarray(vertices, dtype=np.float64),
                                                np.asarray(faces, dtype=np.int64))
     return np.sqrt(np.maximum(sq, 0.0))
+
+
+def surface_offsets(points, vertices, faces):
+    """Exact signed distance from each point to a closed triangle mesh, positive outside.
+
+    libigl's AABB closest points, signed by the angle-weighted pseudonormal there (Bærentzen
+    & Aanæs 2005), which is exact for points off a closed, consistently wound surface; the
+    same cost as :func:`surface_distances`, whose values are its absolute values.
+
+    Parameters
+    ----------
+    points : (n, 3) float array
+    vertices : (n_verts, 3) float array
+    faces : (n_faces, 3) int array
+
+    Returns
+    -------
+    offset : (n,) float array
+        Metres.
+    nearest : (n,) int array
+        The vertex of the closest triangle nearest to each point's closest point.
+    """
+    import igl
+
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    S, face, closest, _ = igl.signed_distance(np.asarray(points, dtype=np.float64), V, F,
+                                              sign_type=igl.SignedDistanceType.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)
+    corners = F[np.asarray(face, dtype=np.int64)]
+    nearest = corners[np.arange(len(corners)), np.argmin(np.linalg.norm(V[corners] - closest[:, None], axis=2), axis=1)]
+    return np.asarray(S, dtype=np.float64), nearest
 
 
 @dataclass(frozen=True)
@@ -53,12 +89,17 @@ class Fit(Stage, stage="fit", schema=SCHEMA_VERSION):
         (share of scan vertices within 3 cm of M'), ``body_coverage`` (share of M' within
         3 cm of the scan).
     quality : dict
-        ``passed`` (bool) and ``reasons`` (list of str): whether this can be a human body fit.
+        ``passed`` (bool), ``verdict`` (one of :data:`VERDICTS`), ``reasons`` (list of str),
+        ``garments`` (where clothing and hair were found, e.g. ``["hair", "torso"]``) and
+        ``skeleton`` (segment ratios against the database's range): :func:`assess`.
     history : list of dict
         One entry per hypothesis trial and ICP round.
     scan_frame : dict
         ``scale``, ``rotation``, ``translation`` of the scan's file → model frame similarity.
     info : dict
+    scan_labels : (n_scan_verts,) int8 array
+        Per scan vertex: 0 skin, 1 garment, 2 hair (:mod:`scapekit.fit.labels`); empty for a
+        fit made without labelling.
 
     ``save(path)`` / ``Fit.load(path)`` store every field (:class:`scapekit._stage.Stage`).
     """
@@ -76,6 +117,7 @@ class Fit(Stage, stage="fit", schema=SCHEMA_VERSION):
     history: list = field(default_factory=list, repr=False)
     scan_frame: dict = field(default_factory=dict, repr=False)
     info: dict = field(default_factory=dict, repr=False)
+    scan_labels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8), repr=False)
 
     @property
     def passed(self) -> bool:
@@ -121,41 +163,98 @@ class Fit(Stage, stage="fit", schema=SCHEMA_VERSION):
         f = self.scan_frame
         return ((np.asarray(points) - f["translation"]) @ np.asarray(f["rotation"])) / f["scale"]
 
+    @property
+    def verdict(self) -> str:
+        """One of :data:`VERDICTS` (older fits: ``"passed"`` or ``"not a person"``)."""
+        return self.quality.get("verdict", "passed" if self.passed else "not a person")
+
     def summary(self) -> str:
         s = self.stats
-        verdict = "passed" if self.passed else "FAILED: " + "; ".join(self.quality.get("reasons", []))
+        q = self.quality
+        if self.passed:
+            verdict = self.verdict
+            if q.get("garments"):
+                verdict += " (skin fitted, clothing away from the body: " + ", ".join(q["garments"]) + ")"
+        else:
+            verdict = f"FAILED ({self.verdict}): " + "; ".join(q.get("reasons", []))
         return (f"scan-to-model distance mean {s['mean_mm']:.2f} mm, RMS {s['rms_mm']:.2f} mm, "
                 f"95th percentile {s['p95_mm']:.2f} mm, max {s['max_mm']:.1f} mm; "
                 f"scan coverage {100 * s['scan_coverage']:.1f}%, body coverage "
                 f"{100 * s['body_coverage']:.1f}%; quality {verdict}")
 
 
-def assess(stats, betas, scale, height):
-    """Pass/fail of a fit: could the scan be a (whole) human body in this pose?
+def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=()):
+    """The verdict on a fit: could the scan be a (whole) human body in this pose, dressed or not?
 
-    Fails with a plain reason when the body cannot explain the scan (a chair, a sphere:
-    large residuals, scan far from the body), when most of the body has no scan near it
-    (a torso alone, a bust), or when the shape is far outside the database (RMS β > 2.5σ or
-    any |β_c| > 8σ) or the scale implausible.
+    ``verdict`` is one of :data:`VERDICTS`:
+
+    * ``"passed"``; ``"passed with clothing"`` when garments or hair were found (``garments``:
+      where; the skin fitted, the clothing away from the body);
+    * ``"partial scan"``: most of the body has no scan near it, nor clothing over it (a torso
+      alone, a bust);
+    * ``"not a person"``: the body cannot explain the scan (a chair, a sphere: large
+      distances where the scan is skin, scan far from the body beyond any clothing), the shape
+      is far outside the database (RMS β > 2.5σ or any |β_c| > 8σ), the skeleton's proportions
+      are outside the database's range (``skeleton``: :func:`scapekit.fit.skeleton.skeleton_report`
+      — an impossible skeleton whose surface matches still fails), or the scale or height is
+      implausible.
+
+    Parameters
+    ----------
+    stats : dict
+        ``Fit.stats``. With clothing the distance test uses ``skin_mean_mm`` (the skin's own
+        distance) and the coverage tests ``explained_coverage`` and ``covered_body`` (a scan
+        point on a garment within :data:`CLOTH_MAX` outside the body is explained; a body point
+        under a garment is covered) where present.
+    betas : (n_components,) float array
+    scale, height : float
+    garments : sequence of str
+        Where clothing was found (:func:`scapekit.fit.labels.describe_garments`).
+    skeleton : dict, optional
+    found : sequence of str
+        What else the fit found in the scan (e.g. "a large object at the hands"), said in the
+        reasons when the scan is not explained.
     """
     reasons = []
-    if stats["mean_mm"] > 15.0:
-        reasons.append(f"the body model cannot explain the scan (mean distance {stats['mean_mm']:.0f} mm "
-                       "> 15 mm): is it a person, standing?")
-    if stats["scan_coverage"] < 0.9:
-        reasons.append(f"{100 * (1 - stats['scan_coverage']):.0f}% of the scan is more than 3 cm from "
-                       "the fitted body (clothing, props, or not a person)")
-    if stats["body_coverage"] < 0.8:
-        reasons.append(f"only {100 * stats['body_coverage']:.0f}% of the fitted body lies within 3 cm "
-                       "of the scan: a partial scan (a torso, a bust) or a poor fit cannot be rigged")
+    kind = "passed"
+    clothed = bool(garments)
+    on_skin = clothed and stats.get("skin_mean_mm") is not None
+    mean = stats["skin_mean_mm"] if on_skin else stats["mean_mm"]
+    if mean > 15.0:
+        where = "the skin's mean" if on_skin else "mean"
+        reasons.append(f"the body model cannot explain the scan ({where} distance {mean:.0f} mm > 15 mm): is it a "
+                       "person, standing?")
+    explained = stats.get("explained_coverage", stats["scan_coverage"])
+    if explained < 0.9:
+        what = "; ".join(found) if found else "props, another person, or not a person"
+        cloth = " or clothing within 15 cm" if "explained_coverage" in stats else ""
+        reasons.append(f"{100 * (1 - explained):.0f}% of the scan is neither within 3 cm of the fitted body{cloth} "
+                       f"({what})")
+    if reasons:
+        kind = "not a person"
+    covered = stats.get("covered_body", stats["body_coverage"])
+    if covered < 0.8:
+        reasons.append(f"only {100 * covered:.0f}% of the fitted body lies within 3 cm of the scan or under its "
+                       "clothing: a partial scan (a torso, a bust) or a poor fit cannot be rigged")
+        kind = "partial scan" if kind == "passed" else kind
     # Held-out database bodies project to max |β_c| up to ~6 and RMS β up to ~1.8
     # (bench: 100 bodies), so these bounds only catch shapes no database body resembles.
     rms = float(np.sqrt(np.mean(np.square(betas))))
     if rms > 2.5 or np.max(np.abs(betas)) > 8.0:
         reasons.append(f"shape far outside the body database (RMS β {rms:.1f}σ, max "
                        f"{np.max(np.abs(betas)):.1f}σ)")
+    if skeleton and skeleton.get("implausible"):
+        reasons.append("anatomically impossible skeleton, its proportions outside the body database: "
+                       + ", ".join(skeleton["implausible"]))
     if not 0.75 <= scale <= 1.33:
         reasons.append(f"global scale {scale:.2f} is implausible for a human body")
     if not 1.0 <= height <= 2.3:
         reasons.append(f"fitted body is {height:.2f} m tall")
-    return {"passed": not reasons, "reasons": reasons}
+    if reasons and kind == "passed":
+        kind = "not a person"
+    if not reasons:
+        kind = "passed with clothing" if clothed else "passed"
+    quality = {"passed": not reasons, "verdict": kind, "reasons": reasons, "garments": list(garments)}
+    if skeleton:
+        quality["skeleton"] = skeleton
+    return quality

@@ -25,4 +25,5 @@ from .triangle_frames import triangle_frames as triangle_frames
 from .triangle_normals import triangle_normals as triangle_normals
 from .usable_faces import usable_faces as usable_faces
 from .vertex_areas import vertex_areas as vertex_areas
+from .vertex_components import vertex_components as vertex_components
 from .vertex_normals import vertex_normals as vertex_normals

@@ -50,6 +50,24 @@ Blender's automatic weights fail with "bone heat weighting failed". Here
 * connected components with no paired vertex (and vertices in no triangle) have no boundary
   condition: they get the barycentric baseline (closest triangle of M') instead, so every
   vertex ends with weights in [0, 1] summing to one.
+
+Garments and hair (``scan_labels``, the fit's :attr:`scapekit.fit.Fit.scan_labels`)
+---------------------------------------------------------------------------------
+A garment vertex should take the weights of the body *under* it, and where the garment leaves
+the body (a skirt bridging the legs, a loose sleeve, long hair on the shoulders) no body point
+is under it and the closest one is a guess — the left thigh for a point of a skirt right of
+the centre line. So a garment or hair vertex is a Dirichlet vertex only when its compatible
+point on M' is (1) within ``cloth_distance`` (15 cm), (2) *under* it — the direction from the
+body point to the vertex within ``under_angle`` (45°) of the vertex's own normal, which the
+oblique projection of a bridging skirt point onto a leg fails — and (3) consistent with its
+neighbours' — no scan edge between two such vertices whose body points lie more than
+``jump_ratio`` (3×) its length apart (the seam where the nearest leg changes); hair vertices
+are pinned only to the head and neck (their body point's weights mostly ``head`` /
+``neck_01``), as hair moves with the head. The vertices that fail, grown by ``free_rings``
+rings inside the garment, are solved by eq. 7 from the pinned ones around them: a skirt's
+front blends the two legs smoothly instead of jumping from one to the other, and a hair
+curtain lying on the upper back takes the head's weights from its roots. Skin vertices are
+paired exactly as without labels.
 """
 
 from __future__ import annotations
@@ -59,15 +77,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
-from .._checks import as_array, as_choice, as_mesh, as_points, as_weights
+from .._checks import as_array, as_choice, as_mesh, as_weights
 from ..errors import BadInputError
-from ..geometry import (cotangent_laplacian, spd_solver, triangle_normals, usable_faces, vertex_areas,
+from ..geometry import (cotangent_laplacian, spd_solver, usable_faces, vertex_areas, vertex_components,
                         vertex_normals)
 from ..geometry.sparse_solve import MASS_REGULARIZATION
-from .transfer import barycentric_weights, closest_triangle_barycentrics, normalize_rows
+from .boundary import _boundary_values, compatible_boundary, compatible_projection  # noqa: F401
+from .transfer import barycentric_weights, normalize_rows
 
 __all__ = ["HarmonicSolver", "HarmonicWeights", "harmonic_weights", "compatible_boundary",
            "compatible_projection"]
@@ -131,10 +148,7 @@ class HarmonicSolver:
         kept = faces[good]
 
         # components of the graph of usable triangles; unused vertices are singletons
-        rows = np.concatenate([kept[:, 0], kept[:, 1], kept[:, 2]])
-        cols = np.concatenate([kept[:, 1], kept[:, 2], kept[:, 0]])
-        graph = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-        self.n_islands, labels = connected_components(graph, directed=False)
+        self.n_islands, labels = vertex_components(kept, n)
         has_boundary = np.zeros(self.n_islands, bool)
         has_boundary[labels[boundary]] = True
         self.n_islands_without_boundary = int((~has_boundary).sum())
@@ -212,153 +226,10 @@ class HarmonicWeights:
     report: dict = field(default_factory=dict)
 
 
-def compatible_boundary(scan_vertices, scan_normals, model_vertices, model_normals, *,
-                        max_angle=60.0, max_distance=0.05, n_candidates=16):
-    """Each model vertex's closest compatible scan vertex (the pairs C^{M'} of §5.2).
-
-    Parameters
-    ----------
-    scan_vertices, scan_normals : (n_scan_verts, 3) float arrays
-        Unit normals; a zero normal (a vertex in no triangle) is compatible with nothing.
-    model_vertices, model_normals : (n_verts, 3) float arrays
-    max_angle : float
-        Largest angle between the two normals, degrees.
-    max_distance : float
-        Largest pair distance, metres.
-    n_candidates : int
-        Nearest scan vertices examined per model vertex; the closest compatible one among
-        them is taken (none: the model vertex gives no boundary condition).
-
-    Returns
-    -------
-    model_index, scan_index : (n_pairs,) int arrays
-    """
-    k = int(min(n_candidates, len(scan_vertices)))
-    dist, near = cKDTree(scan_vertices).query(model_vertices, k=k, distance_upper_bound=max_distance)
-    dist, near = dist.reshape(len(model_vertices), k), near.reshape(len(model_vertices), k)
-    found = np.isfinite(dist)
-    safe = np.where(found, near, 0)
-    cos = np.einsum("mkd,md->mk", scan_normals[safe], model_normals)
-    ok = found & (cos >= np.cos(np.radians(max_angle)) - 1e-12) & (np.linalg.norm(scan_normals[safe], axis=2) > 0)
-    has = ok.any(axis=1)
-    first = np.argmax(ok, axis=1)  # candidates come sorted by distance
-    model_index = np.flatnonzero(has)
-    return model_index, safe[model_index, first[model_index]]
-
-
-def _closest_points_on_triangles(points, a, b, c):
-    """Barycentrics of the closest point of triangles (a, b, c) to points, and the distance.
-
-    All arrays broadcast together, (..., 3). Ericson, *Real-Time Collision Detection*, §5.1.5:
-    the Voronoi region of each corner and edge, else the face; degenerate triangles end on a
-    corner or an edge.
-    """
-    dot = lambda x, y: np.einsum("...i,...i->...", x, y)  # noqa: E731
-    ab, ac = b - a, c - a
-    ap, bp, cp = points - a, points - b, points - c
-    d1, d2, d3, d4, d5, d6 = dot(ab, ap), dot(ac, ap), dot(ab, bp), dot(ac, bp), dot(ab, cp), dot(ac, cp)
-    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        denom = va + vb + vc
-        bary = np.stack([va / denom, vb / denom, vc / denom], axis=-1)
-        t_ab, t_ac = d1 / (d1 - d3), d2 / (d2 - d6)
-        t_bc = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-    zero = np.zeros_like(d1)
-    # later regions win: face, then edges, then corners (Ericson's order, reversed)
-    regions = [
-        ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), (zero, 1 - t_bc, t_bc)),
-        ((vb <= 0) & (d2 >= 0) & (d6 <= 0), (1 - t_ac, zero, t_ac)),
-        ((vc <= 0) & (d1 >= 0) & (d3 <= 0), (1 - t_ab, t_ab, zero)),
-        ((d6 >= 0) & (d5 <= d6), (zero, zero, zero + 1)),
-        ((d3 >= 0) & (d4 <= d3), (zero, zero + 1, zero)),
-        ((d1 <= 0) & (d2 <= 0), (zero + 1, zero, zero)),
-    ]
-    for mask, coords in regions:
-        bary = np.where(mask[..., None], np.stack(coords, axis=-1), bary)
-    bary = np.clip(np.nan_to_num(bary), 0.0, 1.0)
-    total = bary.sum(axis=-1, keepdims=True)
-    bary = np.where(total > 0, bary / np.where(total > 0, total, 1.0), [1.0, 0.0, 0.0])
-    closest = bary[..., 0:1] * a + bary[..., 1:2] * b + bary[..., 2:3] * c
-    return bary, np.linalg.norm(points - closest, axis=-1)
-
-
-def compatible_projection(points, normals, vertices, faces, *, max_angle=60.0, max_distance=0.05,
-                          n_candidates=64):
-    """Each point's closest point on the triangles of a mesh whose normal is compatible with its own.
-
-    The scan-side pairing of ``harmonic_weights(..., pairing="scan")``: the closest point of M'
-    when its triangle faces the same way as the scan vertex (within ``max_angle``), else the
-    closest point among the ``n_candidates`` nearest triangles (by centroid) that do.
-
-    Parameters
-    ----------
-    points, normals : (n, 3) float arrays
-        Unit normals; a zero normal is compatible with nothing.
-    vertices : (n_verts, 3) float array
-    faces : (n_faces, 3) int array
-    max_angle : float
-        Degrees.
-    max_distance : float
-        Metres; a farther compatible point is no pair.
-    n_candidates : int
-        Nearest triangles examined when the closest one is incompatible.
-
-    Returns
-    -------
-    face_index : (n,) int array
-        -1 where no compatible triangle lies within ``max_distance`` among the candidates.
-    bary : (n, 3) float array
-        Barycentrics of the compatible point (rows sum to one; zeros where unpaired).
-    distance : (n,) float array
-        Metres; inf where unpaired.
-
-    Examples
-    --------
-    Two parallel sheets facing each other: a point just above the lower one, facing up, takes
-    the lower sheet, even where the upper one is nearer.
-
-    >>> import numpy as np
-    >>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 0.05], [0, 1, 0.05], [1, 0, 0.05]])
-    >>> F = np.array([[0, 1, 2], [3, 4, 5]])  # lower sheet faces +z, upper faces -z
-    >>> f, b, d = compatible_projection(np.array([[0.2, 0.2, 0.03]]), np.array([[0., 0, 1]]), V, F)
-    >>> bool(f[0] == 0 and np.isclose(d[0], 0.03) and np.allclose(b @ V[F[0]], [[0.2, 0.2, 0]]))
-    True
-    """
-    points = as_points(points, "points")
-    normals = as_points(normals, "normals", n=len(points), rows="one per point")
-    vertices, faces = as_mesh(vertices, faces)
-    n = len(points)
-    min_cos = np.cos(np.radians(max_angle)) - 1e-12
-    face_normals = triangle_normals(vertices, faces)
-    face_index, bary, distance = closest_triangle_barycentrics(points, vertices, faces)
-    unit = np.linalg.norm(normals, axis=1) > 0
-    cos = np.einsum("ij,ij->i", normals, face_normals[face_index])
-    retry = np.flatnonzero(unit & (cos < min_cos) & (distance <= max_distance))
-    face_index, distance = face_index.copy(), distance.copy()
-    distance[~(unit & (cos >= min_cos))] = np.inf
-    if len(retry):
-        k = int(min(n_candidates, len(faces)))
-        tree = cKDTree(vertices[faces].mean(axis=1))
-        for start in range(0, len(retry), 8192):  # bounded memory: 8192 × k triangles at a time
-            rows = retry[start:start + 8192]
-            _, cand = tree.query(points[rows], k=k)
-            cand = cand.reshape(len(rows), k)
-            corners = vertices[faces[cand]]  # (m, k, 3 corners, 3)
-            b, d = _closest_points_on_triangles(points[rows, None, :], corners[:, :, 0], corners[:, :, 1],
-                                                corners[:, :, 2])
-            ok = np.einsum("mkd,md->mk", face_normals[cand], normals[rows]) >= min_cos
-            d = np.where(ok, d, np.inf)
-            best = np.argmin(d, axis=1)
-            r = np.arange(len(rows))
-            face_index[rows], bary[rows], distance[rows] = cand[r, best], b[r, best], d[r, best]
-    unpaired = ~(distance <= max_distance)
-    face_index[unpaired], bary[unpaired], distance[unpaired] = -1, 0.0, np.inf
-    return face_index, bary, distance
-
-
 def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, model_weights, *,
                      pairing="model", max_angle=60.0, max_distance=0.05, n_candidates=None,
-                     factorization="auto"):
+                     factorization="auto", scan_labels=None, head_joints=None, cloth_distance=0.15,
+                     under_angle=45.0, jump_ratio=3.0, free_rings=2):
     """Smooth skin weights on the scan by harmonic interpolation (eq. 7, Fig. 6 right).
 
     Parameters
@@ -391,6 +262,12 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
         incompatible (default 64).
     factorization : {"auto", "cholespy", "splu"}
         See :class:`HarmonicSolver`.
+    scan_labels : (n_scan_verts,) int array, optional
+        0 skin, 1 garment, 2 hair per scan vertex (``"scan"`` pairing only; module docstring).
+    head_joints : sequence of int, optional
+        Joints hair may be pinned to (default: none, so hair is pinned like a garment).
+    cloth_distance, under_angle, jump_ratio, free_rings :
+        The garment pinning tests (module docstring): metres, degrees, a ratio, rings.
 
     Returns
     -------
@@ -414,9 +291,17 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
     as_choice(pairing, _PAIRINGS, "pairing")
 
     scan_normals = vertex_normals(scan_vertices, scan_faces)
+    labels = None
+    if scan_labels is not None and pairing == "scan":
+        labels = as_array(np.ravel(scan_labels), "scan_labels", (len(scan_vertices),), integer=True)
+        if not (labels > 0).any():
+            labels = None
+    cloth = None if labels is None else dict(labels=labels, faces=scan_faces, head_joints=head_joints,
+                                             reach=cloth_distance, under_angle=under_angle,
+                                             jump_ratio=jump_ratio, rings=free_rings)
     boundary, values, n_pairs = _boundary_values(
         pairing, scan_vertices, scan_normals, model_vertices, model_faces, weights_in,
-        max_angle=max_angle, max_distance=max_distance, n_candidates=n_candidates)
+        max_angle=max_angle, max_distance=max_distance, n_candidates=n_candidates, cloth=cloth)
 
     solver = HarmonicSolver(scan_vertices, scan_faces, boundary, factorization=factorization)
     t0 = time.perf_counter()
@@ -440,34 +325,6 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
     }
     return HarmonicWeights(weights=weights, boundary=boundary, boundary_values=values,
                            source=source, report=report)
-
-
-def _boundary_values(pairing, scan_vertices, scan_normals, model_vertices, model_faces, weights_in,
-                     *, max_angle, max_distance, n_candidates):
-    """The fixed scan vertices of eq. 7 and their weights: ``(boundary, values, n_pairs)``.
-
-    ``"model"``: each model vertex's closest compatible scan vertex takes its weights (a scan
-    vertex several model vertices chose takes their mean). ``"scan"``: each scan vertex with a
-    compatible point on M' takes the weights interpolated there.
-    """
-    n_joints = weights_in.shape[1]
-    if pairing == "model":
-        model_index, scan_index = compatible_boundary(
-            scan_vertices, scan_normals, model_vertices, vertex_normals(model_vertices, model_faces),
-            max_angle=max_angle, max_distance=max_distance,
-            n_candidates=16 if n_candidates is None else n_candidates)
-        boundary, inverse, counts = np.unique(scan_index, return_inverse=True, return_counts=True)
-        values = np.zeros((len(boundary), n_joints))
-        np.add.at(values, inverse, weights_in[model_index])
-        values /= counts[:, None]
-        return boundary, values, len(model_index)
-    face_index, bary, _ = compatible_projection(
-        scan_vertices, scan_normals, model_vertices, model_faces, max_angle=max_angle,
-        max_distance=max_distance, n_candidates=64 if n_candidates is None else n_candidates)
-    boundary = np.flatnonzero(face_index >= 0)
-    corners = model_faces[face_index[boundary]]
-    values = normalize_rows(np.einsum("bk,bkj->bj", bary[boundary], weights_in[corners]))
-    return boundary, values, len(boundary)
 
 
 def _scan_weights(h, solvable, boundary, values, scan_vertices, model_vertices, model_faces,

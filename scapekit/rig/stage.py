@@ -13,7 +13,7 @@ from ..errors import ScapekitError
 #: 2: every field stored by :class:`scapekit._stage.Stage` (``bone_names`` kept a tuple)
 SCHEMA_VERSION = 2
 
-__all__ = ["Rig", "rig_scan", "bone_tails"]
+__all__ = ["Rig", "rig_scan", "bone_tails", "clothed_joint_coordinates"]
 
 
 @dataclass(frozen=True)
@@ -80,6 +80,38 @@ def bone_tails(fit, model, joints, rotations=None, translations=None):
     return np.asarray(joints) + fit.scale * posed_tails @ fit.rotation.T + fit.translation - fit.joints
 
 
+def clothed_joint_coordinates(coords, offset, labels, model_joints, *, low=0.3, high=0.7):
+    """Eq. 6 coordinates carried onto the skin alone, and M''s joints where there is little.
+
+    Parameters
+    ----------
+    coords : (n_joints, n_scan_verts) float array
+        Eq. 6 coordinates over the whole scan (rows summing to one).
+    offset : (n_joints, 3) float array
+    labels : (n_scan_verts,) int array
+        0 skin, 1 garment, 2 hair.
+    model_joints : (n_joints, 3) float array
+        M''s joints (``Fit.joints``).
+    low, high : float
+        A joint whose coordinates weigh less than ``low`` on the skin takes M''s joint, more
+        than ``high`` the skin's eq. 6 joint, linearly in between.
+
+    Returns
+    -------
+    coords, offset
+        Still linear in the scan's vertices (``coords @ V + offset``), so reshaping re-places
+        the skeleton as before; the M' share is a constant in ``offset``.
+    """
+    skin = (np.asarray(labels) == 0).astype(coords.dtype)
+    share = coords @ skin                                    # (n_joints,)
+    alpha = np.clip((share - low) / (high - low), 0.0, 1.0)
+    on_skin = np.divide(coords * skin[None], share[:, None], out=np.zeros_like(coords),
+                        where=np.abs(share[:, None]) > 1e-9)
+    coords = alpha[:, None] * on_skin
+    offset = alpha[:, None] * offset + (1.0 - alpha[:, None]) * np.asarray(model_joints)
+    return coords, offset
+
+
 def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     """Carry the fitted model's skeleton and weights onto the scan.
 
@@ -90,6 +122,13 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     bones alone; :func:`scapekit.rig.bone_heat_weights`).
     A fit that failed its quality check raises :class:`~scapekit.errors.QualityError` under
     ``throw=True`` (the default); ``throw=False`` rigs it anyway (``--force``).
+
+    Under clothing (the fit's ``scan_labels`` mark garment or hair): eq. 6 is carried onto the
+    skin alone, since a garment's surface is not the body's (a skirt's would pull the knees
+    together); a joint whose coordinates lie mostly under clothing takes M''s own joint
+    instead, blended by its share on the skin (:func:`clothed_joint_coordinates`). The
+    harmonic weights pin garment and hair vertices only where the body is under them
+    (:func:`scapekit.rig.harmonic_weights`' ``scan_labels``).
     """
     from .boneheat import bone_heat_weights
     from .harmonic import harmonic_weights
@@ -106,6 +145,10 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     # Where eq. 6 would put the joints on M' itself vs where the model puts them (its learned
     # correction and the skinning of the joints): carried over as a constant offset.
     offset = fit.joints - model.joint_regressor @ fit.vertices
+    labels = getattr(fit, "scan_labels", None)
+    labels = labels if labels is not None and len(labels) == len(V) and np.any(labels > 0) else None
+    if labels is not None:
+        coords, offset = clothed_joint_coordinates(coords, offset, labels, fit.joints)
     joints = coords @ V + offset
     joints_s = time.perf_counter() - tic
 
@@ -113,7 +156,9 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
 
     tic = time.perf_counter()
     if method == "harmonic" and faces is not None:
-        result = harmonic_weights(V, F, fit.vertices, model.faces, model.weights, pairing="scan")
+        head = [i for i, b in enumerate(model.bone_names) if b in ("head", "neck_01")]
+        result = harmonic_weights(V, F, fit.vertices, model.faces, model.weights, pairing="scan",
+                                  scan_labels=labels, head_joints=head)
         weights, report = result.weights, dict(result.report)
     elif method == "boneheat" and faces is not None:
         tails = bone_tails(fit, model, joints, R, t)

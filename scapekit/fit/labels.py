@@ -1,0 +1,207 @@
+"""Which parts of a scan are skin, garment or hair: the per-vertex label of a clothed fit.
+
+The body is inside or on the clothed surface (Bălan & Black 2008, "The naked truth"; Zhang
+et al. 2017, BUFF): where the scan is skin the fitted body M' lies on it, where it is a
+garment or hair the scan lies *outside* M', by the cloth's ease. So a scan vertex is labelled
+from its signed distance to M' (positive outside): skin within ``garment_mm`` of the body (or
+inside it), garment or hair beyond — after the labels are made spatially coherent on the
+scan (a soft score smoothed over the scan's edges, then garment islands and skin islands
+smaller than ``min_share`` of the scan absorbed by their surroundings), since a garment is a
+region, not a scatter of points. Three rules keep it honest:
+
+* cloth lies *outside* the body only: a body part the scan lies on both sides of (more than
+  ``through_share`` of it over ``through_mm`` inside the body) is misfitted, not dressed — a
+  head not yet turned to the scan's, an arm off — and none of it is cloth;
+* a separate piece of the scan (a skirt, a shoe, a hair curtain modelled apart) that is mostly
+  cloth is cloth throughout; the hands (whose fingers the fit does not pose) never are;
+* cloth on the head — vertices whose closest body point weighs mostly on ``head`` or
+  ``neck_01``, and any cloth region a quarter of which does — is hair.
+
+Tight garments (a few millimetres of ease), and loose ones the body model can swell into,
+cannot be told from skin by geometry alone and are labelled skin; that is harmless to the
+fit and the rig, which treat them as the body's surface.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+__all__ = ["SKIN", "GARMENT", "HAIR", "LABEL_NAMES", "label_scan", "signed_offsets", "scan_graph"]
+
+SKIN, GARMENT, HAIR = 0, 1, 2
+LABEL_NAMES = ("skin", "garment", "hair")
+
+#: bones whose skin weights make a body point part of the head, for hair.
+HEAD_BONES = ("head", "neck_01")
+#: bone name prefixes of the hands (never labelled cloth)
+HAND_BONES = ("hand", "thumb", "index", "middle", "ring", "pinky")
+
+
+def signed_offsets(points, model_vertices, model_normals, tree=None):
+    """Signed distance of each point to the body, positive outside, and its nearest body vertex.
+
+    The point-to-plane offset along the nearest model vertex's normal: cheap (a k-d tree query
+    per point, ~20× faster than exact point-to-triangle distances at 100K points) and, for a
+    smooth closed body within a few centimetres, within a millimetre of the exact signed
+    distance where it matters (the sign).
+
+    Parameters
+    ----------
+    points : (n, 3) float array
+    model_vertices, model_normals : (n_verts, 3) float arrays
+        M' and its unit vertex normals (outward).
+    tree : cKDTree, optional
+        Over ``model_vertices``.
+
+    Returns
+    -------
+    offset : (n,) float array
+        Metres; positive where the point lies outside the body.
+    distance : (n,) float array
+        Distance to the nearest body vertex, metres.
+    nearest : (n,) int array
+    """
+    tree = tree or cKDTree(model_vertices)
+    distance, nearest = tree.query(points)
+    offset = np.einsum("ij,ij->i", points - model_vertices[nearest], model_normals[nearest])
+    return offset, distance, nearest
+
+
+def scan_graph(points, faces=None, k=8):
+    """The scan's vertex adjacency (its edges; k nearest neighbours for a point cloud), CSR."""
+    n = len(points)
+    if faces is not None and len(faces):
+        f = np.asarray(faces)
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    else:
+        _, idx = cKDTree(points).query(points, k=min(k + 1, n))
+        e = np.stack([np.repeat(np.arange(n), idx.shape[1] - 1), idx[:, 1:].ravel()], axis=1)
+    A = sp.coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n))
+    A = A.tocsr()
+    A.data[:] = 1.0
+    return A
+
+
+def _smooth(score, A, iterations):
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    for _ in range(iterations):
+        score = 0.5 * score + 0.5 * np.divide(A @ score, deg, out=score.copy(), where=deg > 0)
+    return score
+
+
+def _absorb_small(mask, A, min_size):
+    """``mask`` with its connected components smaller than ``min_size`` vertices removed."""
+    sub = A[mask][:, mask]
+    n_comp, comp = connected_components(sub, directed=False)
+    sizes = np.bincount(comp, minlength=n_comp)
+    keep = np.zeros(len(mask), bool)
+    keep[np.flatnonzero(mask)] = sizes[comp] >= min_size
+    return keep
+
+
+def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=None, graph=None,
+               garment_mm=10.0, ramp_mm=5.0, smoothing=6, min_share=0.004, through_mm=6.0, through_share=0.05):
+    """Skin / garment / hair label of each scan vertex (module docstring).
+
+    Parameters
+    ----------
+    points : (n_scan_verts, 3) float array
+    offsets : (n_scan_verts,) float array
+        Signed distance to M', metres, positive outside (:func:`signed_offsets`).
+    nearest : (n_scan_verts,) int array
+        Nearest model vertex of each scan vertex.
+    model_weights : (n_verts, n_joints) float array
+        Skin weights of M' (for hair: the head's).
+    bone_names : sequence of str
+    faces : (n_scan_faces, 3) int array, optional
+        The scan's triangles (a point cloud uses its nearest neighbours).
+    graph : sparse matrix, optional
+        :func:`scan_graph`, when the caller has it.
+    garment_mm : float
+        Offset beyond which a vertex is cloth (the score is ½ there).
+    ramp_mm : float
+        Width of the soft score's ramp around ``garment_mm``.
+    smoothing : int
+        Rounds of neighbour averaging of the score.
+    min_share : float
+        Garment and skin islands smaller than this share of the scan's vertices are absorbed.
+    through_mm, through_share : float
+        A body part (the scan vertices nearest to one bone's skin) more than ``through_share``
+        of whose scan lies over ``through_mm`` *inside* the body is misfitted there, and none of
+        it is cloth: cloth is outside the body only.
+
+    Returns
+    -------
+    (n_scan_verts,) int8 array
+        :data:`SKIN`, :data:`GARMENT` or :data:`HAIR`.
+    """
+    n = len(points)
+    A = graph if graph is not None else scan_graph(points, faces)
+    offsets = np.asarray(offsets)
+    score = np.clip((1000 * offsets - garment_mm) / (2 * ramp_mm) + 0.5, 0.0, 1.0)
+    cloth = _smooth(score, A, smoothing) > 0.5
+    w = np.asarray(model_weights)
+    bone = np.argmax(w[np.asarray(nearest)], axis=1)
+    # cloth lies outside the body only; a body part the scan lies on both sides of — the body
+    # sticking out of the scan there too, by more than ``through_mm`` — is a misfit (a head
+    # not yet turned, an arm off), not cloth
+    through = offsets < -through_mm / 1000.0
+    size = np.bincount(bone, minlength=w.shape[1])
+    misfit = np.bincount(bone, weights=through, minlength=w.shape[1]) > through_share * np.maximum(size, 1)
+    cloth &= ~misfit[bone]
+    min_size = max(20, int(min_share * n))
+    cloth = _absorb_small(cloth, A, min_size)
+    cloth = ~_absorb_small(~cloth, A, min_size)
+    names = list(bone_names)
+    hands = [i for i, b in enumerate(names) if b.startswith(HAND_BONES)]
+    if hands:  # fingers are not posed by the fit: a hand off its fit is no glove
+        cloth &= w[np.asarray(nearest)][:, hands].sum(axis=1) < 0.5
+    # a separate piece of the scan (a skirt, a shoe, a hair curtain) mostly of cloth is all cloth
+    n_comp, comp = connected_components(A, directed=False)
+    if n_comp > 1:
+        size = np.bincount(comp, minlength=n_comp)
+        share = np.bincount(comp, weights=cloth, minlength=n_comp) / np.maximum(size, 1)
+        piece = (size < 0.5 * n) & (size >= min_size) & (share >= 0.4)
+        cloth |= piece[comp]
+    labels = np.where(cloth, GARMENT, SKIN).astype(np.int8)
+    head = [i for i, b in enumerate(bone_names) if b in HEAD_BONES]
+    if head and cloth.any():
+        on_head = w[np.asarray(nearest)[cloth]][:, head].sum(axis=1) > 0.5
+        labels[np.flatnonzero(cloth)[on_head]] = HAIR
+        # a cloth island a quarter of which lies on the head is all hair (long hair hangs from
+        # the head past the neck onto the back)
+        sub = A[cloth][:, cloth]
+        n_comp, comp = connected_components(sub, directed=False)
+        share = np.bincount(comp, weights=on_head, minlength=n_comp) / np.bincount(comp, minlength=n_comp)
+        labels[np.flatnonzero(cloth)[share[comp] >= 0.25]] = HAIR
+    return labels
+
+
+def describe_garments(labels, nearest, model_weights, bone_names, *, min_share=0.01):
+    """Where the garments lie on the body, in words (e.g. ``["hair", "torso", "thighs"]``).
+
+    Each garment vertex is put on a body region by its nearest model vertex's heaviest bone;
+    regions holding at least ``min_share`` of the scan are listed, head first, feet last.
+    """
+    labels = np.asarray(labels)
+    regions = (("hair", None), ("torso", ("pelvis", "spine_01", "spine_02", "spine_03", "clavicle_l", "clavicle_r",
+                                         "neck_01")),
+               ("upper arms", ("upperarm_l", "upperarm_r")), ("forearms", ("lowerarm_l", "lowerarm_r")),
+               ("thighs", ("thigh_l", "thigh_r")), ("shanks", ("calf_l", "calf_r")),
+               ("feet", ("foot_l", "foot_r", "ball_l", "ball_r")))
+    n = max(len(labels), 1)
+    out = []
+    if np.sum(labels == HAIR) >= min_share * n:
+        out.append("hair")
+    cloth = labels == GARMENT
+    if not cloth.any():
+        return out
+    names = np.asarray(bone_names)
+    bone = names[np.argmax(np.asarray(model_weights)[np.asarray(nearest)[cloth]], axis=1)]
+    for region, bones in regions[1:]:
+        if np.isin(bone, bones).sum() >= min_share * n:
+            out.append(region)
+    return out

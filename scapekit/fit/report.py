@@ -1,0 +1,107 @@
+"""What a fit found: its distances to the scan, split by skin, garment and hair, and the
+parts of a scan no body explains (a second person, a chair, a carried object) — the numbers
+:func:`scapekit.fit.stage.assess` turns into a verdict.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..geometry import vertex_normals
+from .labels import scan_graph
+from .stage import CLOTH_MAX
+
+__all__ = ["fit_stats", "unexplained_parts"]
+
+
+def unexplained_parts(points, faces, explained, joints, bone_names, *, min_share=0.03):
+    """What the parts of the scan the body does not explain are, in words, biggest first.
+
+    ``explained`` is :func:`fit_stats`' mask. Unexplained points are grouped into
+    connected pieces of the scan; each piece of at least ``min_share`` of the scan is named by
+    where it lies against the fitted skeleton: at the hands (an object held), under the hips
+    and around the thighs (a chair, a seat), beside the body (another person, or an object).
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    far = ~explained
+    n = len(points)
+    if far.sum() < min_share * n:
+        return []
+    A = scan_graph(points, faces)
+    sub = A[far][:, far]
+    n_comp, comp = connected_components(sub, directed=False)
+    sizes = np.bincount(comp, minlength=n_comp)
+    names = list(bone_names)
+    at = lambda *bones: np.array([joints[names.index(b)] for b in bones if b in names])  # noqa: E731
+    hands, hips, knees = at("hand_l", "hand_r"), at("thigh_l", "thigh_r"), at("calf_l", "calf_r")
+    pelvis = at("pelvis")
+    height = float(np.ptp(points[:, 1]))
+    out = []
+    for c in np.argsort(-sizes):
+        if sizes[c] < min_share * n:
+            break
+        piece = points[np.flatnonzero(far)[comp == c]]
+        centre = piece.mean(axis=0)
+        span = float(np.linalg.norm(np.ptp(piece, axis=0)))
+        share = f"{100 * sizes[c] / n:.0f}% of the scan"
+        near_hand = len(hands) and np.min(np.linalg.norm(piece[:, None] - hands[None], axis=2)) < 0.12
+        horizontal = np.linalg.norm((centre - pelvis[0])[[0, 2]]) if len(pelvis) else 0.0
+        low = len(hips) and centre[1] < hips[:, 1].mean() + 0.05 and (len(knees) == 0 or centre[1] > 0.1 * height)
+        if near_hand and centre[1] > (knees[:, 1].mean() if len(knees) else 0.0):
+            out.append(f"a large object at the hands, {100 * span:.0f} cm across, {share}: scan the person "
+                       "without it")
+        elif low and horizontal < 0.45:
+            out.append(f"something under and around the hips and thighs (a chair, a seat?), {share}: scan the "
+                       "person standing, with nothing under or against them")
+        elif horizontal > 0.3:
+            out.append(f"something beside the body (another person, an object?), {share}: crop the scan to one "
+                       "person")
+        else:
+            out.append(f"a part the body does not explain around the {_region(centre, joints, names)}, {share}")
+    return out
+
+
+def _region(point, joints, names):
+    """The bone whose head is nearest a point (a word for where on the body it is)."""
+    body = [i for i, n in enumerate(names) if not n.startswith(("thumb", "index", "middle", "ring", "pinky", "Root"))]
+    j = body[int(np.argmin(np.linalg.norm(joints[body] - point, axis=1)))]
+    return names[j].replace("_l", " (left)").replace("_r", " (right)").replace("_01", "").replace("_", " ")
+
+
+def fit_stats(residuals, offsets, labels, vertices, faces, points, tree, nearest, scan_normals=None):
+    """``Fit.stats``: the scan-to-model distances, and how much of each surface the other
+    explains, clothing counted (see :func:`scapekit.fit.stage.assess`); and the mask of scan
+    vertices explained.
+
+    A scan vertex is explained when it lies within 3 cm of M', or is cloth that *covers* the
+    body: up to :data:`~scapekit.fit.stage.CLOTH_MAX` outside it and facing away from it (its
+    normal within 70° of the direction from its nearest body point) — the back of a box held
+    in front of the chest faces the body, a shirt never does.
+    """
+    body_to_scan, near = tree.query(vertices)
+    cloth = labels > 0
+    skin = ~cloth
+    normals = vertex_normals(vertices, faces)
+    covering = cloth & (offsets > 0) & (offsets < CLOTH_MAX)
+    if scan_normals is not None:
+        out = points - vertices[nearest]
+        facing = np.einsum("ij,ij->i", out, scan_normals) > np.cos(np.radians(70.0)) * np.linalg.norm(out, axis=1)
+        covering &= facing
+    explained = (residuals < 0.03) | covering
+    under = (cloth[near] & (body_to_scan < CLOTH_MAX)
+             & (np.einsum("ij,ij->i", points[near] - vertices, normals) > 0))
+    stats = {
+        "mean_mm": 1000 * float(residuals.mean()),
+        "rms_mm": 1000 * float(np.sqrt(np.mean(residuals**2))),
+        "p95_mm": 1000 * float(np.percentile(residuals, 95)),
+        "max_mm": 1000 * float(residuals.max()),
+        "scan_coverage": float(np.mean(residuals < 0.03)),
+        "body_coverage": float(np.mean(body_to_scan < 0.03)),
+        "garment_share": float(np.mean(labels == 1)),
+        "hair_share": float(np.mean(labels == 2)),
+        "skin_mean_mm": 1000 * float(residuals[skin].mean()) if skin.mean() >= 0.05 else None,
+        "explained_coverage": float(np.mean(explained)),
+        "covered_body": float(np.mean((body_to_scan < 0.03) | under)),
+    }
+    return stats, explained

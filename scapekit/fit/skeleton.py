@@ -1,0 +1,115 @@
+"""An anatomically possible skeleton: segment-length ratios and the range the database spans.
+
+On a straight limb the surface barely shows where the joint is: a fit can match a T-posed
+arm's surface to a centimetre with the elbow 10 cm down the forearm (upper arm 39.5 cm,
+forearm 17 cm). The model's joints are affine in β (``model.joint_basis``), so the lengths of
+its segments are functions of β alone, and the body database says which proportions people
+have. :data:`RATIOS` are the proportions kept: upper arm / forearm and thigh / shank on each
+side, and left / right of each segment. :func:`database_ranges` measures them over the
+database's bodies (their β, ``ShapeModel.training_betas``); the fit's shape step keeps β
+inside those ranges by a hinge prior (:func:`scapekit.fit.solver.solve_shape`'s
+``segments``), and :func:`skeleton_report` tells the quality check when a fitted skeleton
+lies outside them anyway.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["RATIOS", "ratio_index", "database_ranges", "skeleton_report"]
+
+#: name -> (a, b, c, d): ratio |h_a − h_b| / |h_c − h_d| of bone heads (game_engine names;
+#: ``{s}`` is the side). The elbow is ``lowerarm``'s head, the knee ``calf``'s, the wrist
+#: ``hand``'s, the ankle ``foot``'s.
+RATIOS = {
+    "upper arm / forearm, left": ("upperarm_l", "lowerarm_l", "lowerarm_l", "hand_l"),
+    "upper arm / forearm, right": ("upperarm_r", "lowerarm_r", "lowerarm_r", "hand_r"),
+    "thigh / shank, left": ("thigh_l", "calf_l", "calf_l", "foot_l"),
+    "thigh / shank, right": ("thigh_r", "calf_r", "calf_r", "foot_r"),
+    "upper arm, left / right": ("upperarm_l", "lowerarm_l", "upperarm_r", "lowerarm_r"),
+    "forearm, left / right": ("lowerarm_l", "hand_l", "lowerarm_r", "hand_r"),
+    "thigh, left / right": ("thigh_l", "calf_l", "thigh_r", "calf_r"),
+    "shank, left / right": ("calf_l", "foot_l", "calf_r", "foot_r"),
+}
+#: the database's range is widened by this share of its span (plus ``MARGIN_ABS``) on each
+#: side: the prior leaves room for proportions at the edge of what the database holds.
+MARGIN = 0.1
+MARGIN_ABS = 0.01
+
+
+def ratio_index(bone_names):
+    """(n_ratios, 4) int array of :data:`RATIOS`' bones in this skeleton, and their names;
+    ``(None, [])`` when the skeleton lacks them (a rig other than game_engine)."""
+    names = list(bone_names)
+    try:
+        index = np.array([[names.index(b) for b in bones] for bones in RATIOS.values()], dtype=np.int32)
+    except ValueError:
+        return None, []
+    return index, list(RATIOS)
+
+
+def _joints(model, betas):
+    """Rest joints h(β) = h̄ + β·H of a stack of β, as the fit computes them (the JAX model's
+    affine joints: MVC of V'(β) plus the learned correction)."""
+    jm = model.to_jax()
+    return np.asarray(jm.mean_joints, np.float64) + np.tensordot(np.asarray(betas, np.float64),
+                                                                 np.asarray(jm.joint_basis, np.float64), axes=1)
+
+
+def _ratios(joints, index):
+    length = lambda a, b: np.linalg.norm(joints[..., a, :] - joints[..., b, :], axis=-1)  # noqa: E731
+    return length(index[:, 0], index[:, 1]) / length(index[:, 2], index[:, 3])
+
+
+def database_ranges(model):
+    """Each ratio's ``(low, high)`` over the model's database bodies, widened by
+    :data:`MARGIN`; ``None`` when the model has no database β or the skeleton lacks the bones.
+
+    Computed once per model (kept on it, like its JAX form).
+
+    Returns
+    -------
+    index : (n_ratios, 4) int array
+    low, high : (n_ratios,) float arrays
+    names : list of str
+    """
+    cache = model.__dict__.setdefault("_skeleton_ranges", {})
+    if "ranges" not in cache:
+        index, names = ratio_index(model.bone_names)
+        betas = np.asarray(model.training_betas, dtype=np.float64)
+        if index is None or betas.ndim != 2 or len(betas) < 10 or betas.shape[1] != model.n_components:
+            cache["ranges"] = None
+        else:
+            ratios = _ratios(_joints(model, betas), index)
+            lo, hi = ratios.min(axis=0), ratios.max(axis=0)
+            pad = MARGIN * (hi - lo) + MARGIN_ABS
+            cache["ranges"] = (index, lo - pad, hi + pad, names)
+    return cache["ranges"]
+
+
+def skeleton_report(model, betas, *, tolerance=0.03):
+    """The fitted skeleton's ratios and which lie outside the database's range.
+
+    Parameters
+    ----------
+    model : ShapeModel
+    betas : (n_components,) float array
+    tolerance : float
+        Slack (ratio units) beyond the widened range before a ratio counts as implausible
+        (the fit's prior is a soft hinge).
+
+    Returns
+    -------
+    dict
+        ``ratios`` (name -> value), ``ranges`` (name -> [low, high]), ``implausible`` (list
+        of "name 1.52 (database 1.05–1.31)" strings); empty when the model has no ranges.
+    """
+    ranges = database_ranges(model)
+    if ranges is None:
+        return {}
+    index, lo, hi, names = ranges
+    ratios = _ratios(_joints(model, betas), index)
+    bad = [f"{n} {r:.2f} (database {a:.2f}–{b:.2f})" for n, r, a, b in zip(names, ratios, lo, hi)
+           if r < a - tolerance or r > b + tolerance]
+    return {"ratios": dict(zip(names, map(float, ratios))),
+            "ranges": {n: [float(a), float(b)] for n, a, b in zip(names, lo, hi)}, "implausible": bad}

@@ -1,0 +1,206 @@
+"""Fitting under clothing: scan labels, the asymmetric data term, the floor, the segment-length
+prior, the starting poses, the verdicts (issue 14)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import trimesh
+
+from scapekit.fit import compatible_pairs
+from scapekit.fit.initial_pose import pose_candidates
+from scapekit.fit.labels import GARMENT, HAIR, SKIN, describe_garments, label_scan, signed_offsets
+from scapekit.fit.skeleton import database_ranges, ratio_index, skeleton_report
+from scapekit.fit.solver import (FitWeights, initial_params, pose_bones, posed_model, segment_ratios, solve_shape,
+                                 sparse_weights)
+from scapekit.fit.stage import assess
+from scapekit.geometry import vertex_normals
+
+
+def _stats(mean=2.0, scan=1.0, body=1.0, **extra):
+    return {"mean_mm": mean, "rms_mm": mean, "p95_mm": mean, "max_mm": mean,
+            "scan_coverage": scan, "body_coverage": body, **extra}
+
+
+def _sheet(n=40, size=1.0, z=0.0):
+    x, y = np.meshgrid(np.linspace(-size / 2, size / 2, n), np.linspace(-size / 2, size / 2, n))
+    return np.stack([x.ravel(), y.ravel(), np.full(n * n, z)], axis=1)
+
+
+# --- labels -----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def dressed(template):
+    """The template (as M') and a subdivided copy with a loose shirt (torso pushed out 2.5 cm)
+    and hair (the top of the head pushed out 2 cm): (scan points, faces, shirt, hair masks)."""
+    rig = template.skeleton("game_engine")
+    W = rig.weights.toarray()
+    V, F = trimesh.remesh.subdivide(template.vertices, template.faces)
+    names = list(rig.bone_names)
+    from scapekit.rig import interpolation_matrix
+
+    P, _ = interpolation_matrix(V, template.vertices, template.faces)
+    w = np.asarray(P @ W)
+    torso = w[:, [names.index(b) for b in ("spine_01", "spine_02", "spine_03")]].sum(axis=1) > 0.6
+    top = V[:, 1] > template.vertices[:, 1].max() - 0.08
+    scalp = (w[:, names.index("head")] > 0.9) & top
+    N = vertex_normals(V, F)
+    noise = np.random.default_rng(0).normal(scale=0.0008, size=len(V))
+    V = V + N * (noise + 0.025 * torso + 0.02 * scalp)[:, None]
+    return V, F, torso, scalp, W, names
+
+
+def test_labels_find_a_loose_shirt_and_hair_and_leave_the_skin(template, dressed):
+    V, F, torso, scalp, W, names = dressed
+    offsets, _, nearest = signed_offsets(V, template.vertices, vertex_normals(template.vertices, template.faces))
+    labels = label_scan(V, offsets, nearest, W, names, faces=F)
+    assert np.mean(labels[torso] == GARMENT) > 0.9
+    assert np.mean(labels[scalp] == HAIR) > 0.8
+    assert np.mean(labels[~torso & ~scalp] == SKIN) > 0.98
+    where = describe_garments(labels, nearest, W, names)
+    assert where[0] == "hair" and "torso" in where and "thighs" not in where
+
+
+def test_a_bare_noisy_scan_has_no_cloth(template, dressed):
+    V, F, torso, scalp, W, names = dressed
+    bare = V - vertex_normals(V, F) * (0.025 * torso + 0.02 * scalp)[:, None]
+    offsets, _, nearest = signed_offsets(bare, template.vertices, vertex_normals(template.vertices, template.faces))
+    assert np.all(label_scan(bare, offsets, nearest, W, names, faces=F) == SKIN)
+
+
+def test_cloth_pairs_pull_weakly_out_and_strongly_in():
+    """A garment 2 cm outside the model pulls with a fraction of a skin pair's weight; the model
+    2 cm outside the garment (the body through the cloth) keeps nearly a full weight."""
+    model = _sheet()
+    up = np.tile([0.0, 0.0, 1.0], (len(model), 1))
+    weights = {}
+    for side, z in (("out", 0.02), ("in", -0.02)):
+        scan = _sheet(z=z)
+        for kind, label in (("skin", SKIN), ("cloth", GARMENT)):
+            pairs = compatible_pairs(model, up, scan, up, np.random.default_rng(1), n_model=256, n_scan=256,
+                                     robust_scale=0.03, scan_labels=np.full(len(scan), label))
+            ok = pairs.distance < 0.03
+            weights[side, kind] = pairs.weight[ok].mean()
+            assert np.allclose(np.sign(pairs.offset[ok]), np.sign(z))
+    assert np.isclose(weights["out", "skin"], weights["in", "skin"])  # skin is symmetric
+    assert weights["out", "cloth"] < 0.2 * weights["out", "skin"]
+    assert weights["in", "cloth"] > weights["in", "skin"]
+
+
+def test_a_body_cannot_sink_through_the_floor():
+    model = _sheet(size=0.4) + [0.0, 0.1, 0.0]  # a wall from y = -0.1 to 0.3, facing +z
+    normals = np.tile([0.0, 0.0, 1.0], (len(model), 1))
+    scan = model[model[:, 1] > 0.0]
+    pairs = compatible_pairs(model, normals, scan, np.tile([0.0, 0.0, 1.0], (len(scan), 1)),
+                             np.random.default_rng(0), n_model=400, n_scan=64, fraction=0.5, floor=-0.02)
+    m = pairs.model_index[:400]
+    sunk = model[m, 1] < -0.02
+    assert sunk.any()
+    assert np.allclose(pairs.target[:400][sunk, 1], -0.02) and np.allclose(pairs.normal[:400][sunk], [0, 1, 0])
+    assert np.all(pairs.weight[:400][sunk] == 1.0)
+
+
+# --- the skeleton ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def jm(model):
+    return model.to_jax()
+
+
+def _ratio_direction(model, jm, name):
+    """A β direction that changes one ratio (its gradient) and the ratios' index."""
+    import jax
+
+    index, names = ratio_index(model.bone_names)
+    k = names.index(name)
+    grad = jax.jacfwd(segment_ratios, argnums=1)(jm, jnp.zeros(model.n_components), jnp.asarray(index))
+    return np.asarray(grad[k]), index, k
+
+
+def test_database_ranges_hold_the_database(model):
+    index, low, high, names = database_ranges(model)
+    assert len(names) == len(low) == len(high) == len(index) == 8
+    assert np.all(low < high)
+    assert skeleton_report(model, model.training_betas[0])["implausible"] == []
+    assert skeleton_report(model, np.zeros(model.n_components))["implausible"] == []
+
+
+def test_an_impossible_skeleton_fails_the_check_even_when_the_surface_fits(model, jm):
+    g, index, k = _ratio_direction(model, jm, "upper arm / forearm, left")
+    _, low, high, names = database_ranges(model)
+    betas = np.zeros(model.n_components)
+    while np.asarray(segment_ratios(jm, jnp.asarray(betas), jnp.asarray(index)))[k] < high[k] + 0.3:
+        betas = betas + 0.5 * g / np.linalg.norm(g)
+    report = skeleton_report(model, betas)
+    assert any(r.startswith("upper arm / forearm, left") for r in report["implausible"])
+    quality = assess(_stats(), np.zeros(10), 1.0, 1.7, skeleton=report)  # a perfect surface fit
+    assert not quality["passed"] and quality["verdict"] == "not a person"
+    assert any("skeleton" in r and "upper arm / forearm" in r for r in quality["reasons"])
+
+
+def test_the_segment_prior_keeps_the_shape_step_inside_the_database(model, jm):
+    """Pairs from a body whose upper arm is far too long: without the prior the exact shape
+    step reproduces it, with it the ratio comes back to the database's range."""
+    g, index, k = _ratio_direction(model, jm, "upper arm / forearm, left")
+    _, low, high, _ = database_ranges(model)
+    names = list(model.bone_names)
+    bones = pose_bones(names)
+    pose_index = jnp.asarray([names.index(b) for b, _ in bones])
+    truth = initial_params(jm, len(bones), dtype=jnp.float64)
+    betas = np.zeros(model.n_components)
+    while np.asarray(segment_ratios(jm, jnp.asarray(betas), jnp.asarray(index)))[k] < high[k] + 0.25:
+        betas = betas + 0.5 * g / np.linalg.norm(g)
+    truth["betas"] = jnp.asarray(betas)
+    v = np.asarray(posed_model(jm, pose_index, truth)[0])
+    pick = np.random.default_rng(0).choice(len(v), 3000, replace=False)
+    pairs = (jnp.asarray(pick), jnp.asarray(v[pick]), jnp.asarray(vertex_normals(v, model.faces)[pick]),
+             jnp.ones(len(pick)))
+    start = {**truth, "betas": jnp.zeros(model.n_components)}
+    segments = (jnp.asarray(index), jnp.asarray(low), jnp.asarray(high))
+    w = sparse_weights(model.weights)
+    free = solve_shape(jm, pose_index, start, pairs, w, FitWeights(betas=1e3))
+    held = start
+    for _ in range(4):  # the prior is linearised about the current β: a few steps
+        held = solve_shape(jm, pose_index, held, pairs, w, FitWeights(betas=1e3), 1.0, 0.0, segments)
+    ratio = lambda p: float(np.asarray(segment_ratios(jm, p["betas"], jnp.asarray(index)))[k])  # noqa: E731
+    assert ratio(free) > high[k] + 0.2
+    assert ratio(held) < high[k] + 0.02
+
+
+# --- starts and verdicts ------------------------------------------------------------------------
+
+
+def test_starting_poses_raise_the_arms_and_part_the_legs(model, jm):
+    names = list(model.bone_names)
+    bones = pose_bones(names)
+    poses = pose_candidates(model, bones, names=("rest", "a20", "a60", "a75", "hands-hips"))
+    assert {"rest", "a20", "a60", "a75", "hands-hips", "a60+legs"} <= set(poses)
+    pose_index = jnp.asarray([names.index(b) for b, _ in bones])
+    for name, degrees in (("a20", 20.0), ("a60", 60.0), ("a75", 75.0)):
+        params = initial_params(jm, len(bones), pose=poses[name], dtype=jnp.float64)
+        joints = np.asarray(posed_model(jm, pose_index, params)[1])
+        for side in ("l", "r"):
+            arm = joints[names.index(f"lowerarm_{side}")] - joints[names.index(f"upperarm_{side}")]
+            assert abs(np.degrees(np.arccos(-arm[1] / np.linalg.norm(arm))) - degrees) < 2.0
+    params = initial_params(jm, len(bones), pose=poses["rest+legs"], dtype=jnp.float64)
+    joints = np.asarray(posed_model(jm, pose_index, params)[1])
+    for side, sign in (("l", 1), ("r", -1)):
+        leg = joints[names.index(f"calf_{side}")] - joints[names.index(f"thigh_{side}")]
+        rest_leg = model.joints()[names.index(f"calf_{side}")] - model.joints()[names.index(f"thigh_{side}")]
+        out = np.degrees(np.arctan2(sign * leg[0], -leg[1]) - np.arctan2(sign * rest_leg[0], -rest_leg[1]))
+        assert abs(out - 12.0) < 1.5
+
+
+def test_verdicts():
+    assert assess(_stats(), np.zeros(10), 1.0, 1.7)["verdict"] == "passed"
+    clothed = assess(_stats(skin_mean_mm=1.5, explained_coverage=0.99, covered_body=0.97), np.zeros(10), 1.0, 1.7,
+                     garments=["hair", "torso"])
+    assert clothed["passed"] and clothed["verdict"] == "passed with clothing" and clothed["garments"] == ["hair", "torso"]
+    partial = assess(_stats(body=0.4), np.zeros(10), 1.0, 1.7)
+    assert not partial["passed"] and partial["verdict"] == "partial scan"
+    assert any("partial scan" in r for r in partial["reasons"])
+    chair = assess(_stats(mean=30, scan=0.6), np.zeros(10), 1.0, 1.7,
+                   found=["something under and around the hips and thighs (a chair, a seat?)"])
+    assert chair["verdict"] == "not a person" and any("chair" in r for r in chair["reasons"])
+    assert any("cannot explain" in r for r in chair["reasons"])
