@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from ._stage import Stage
+from ._units import UNIT_SCALES
 from ._progress import steps
-from .assets import DM, Template, load_template
+from .assets import Template, load_template
 from .errors import BadInputError
 
 #: 2: every field stored by :class:`scapekit._stage.Stage` (names kept tuples, no joints as None)
@@ -268,7 +269,8 @@ def synthesize_bodies(n_bodies: int, seed: int = 0, *, skeleton: str = "game_eng
 # Registered meshes from disk
 
 MESH_SUFFIXES = (".obj", ".ply", ".off", ".stl", ".glb", ".gltf")
-_UNIT_SCALES = {"m": 1.0, "dm": DM, "cm": 0.01, "mm": 0.001}
+#: the units a database folder may be in (the scan loader's table), in the order tried
+_UNIT_SCALES = {u: UNIT_SCALES[u] for u in ("m", "dm", "cm", "mm")}
 
 
 def _detect_scale(height: float, path: Path) -> float:

@@ -22,7 +22,7 @@ from .measurements import DEFAULT_DENSITY as DEFAULT_DENSITY
 from .measurements import ISO_MEASUREMENTS as ISO_MEASUREMENTS
 from .measurements import MEASUREMENTS as MEASUREMENTS
 from .measurements import PAPER_MEASUREMENTS as PAPER_MEASUREMENTS
-from .measurements import BodyMeasurer as BodyMeasurer
+from .measurer import BodyMeasurer as BodyMeasurer
 from .measurements import Measurements as Measurements
 from .measurements import measure as measure
 from .measurements import resolve_name as resolve_name

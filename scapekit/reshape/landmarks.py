@@ -186,6 +186,14 @@ def _dominant_bones(template) -> np.ndarray:
 
 
 def _find_landmarks(template) -> Landmarks:
+    """The template's landmarks (:class:`Landmarks`), found by one rule each.
+
+    Long (about 120 lines) on purpose: the rules read one after another, as a reader checks
+    them against ``docs/measurements.md``'s figure, and they share the template's masks and
+    profiles (sides, midline, arm and leg vertices, the midline front and back profiles, the
+    joint heads); split apart they would pass a dozen arrays between functions and hide the
+    order.
+    """
     from .girths import convex_girth, plane_section
 
     V = np.asarray(template.vertices, dtype=np.float64)

@@ -186,7 +186,8 @@ def measure_database(model, betas, *, density=None, progress=None) -> tuple[np.n
     paper : (n_bodies, 6) float array
     """
     from .attributes import measure_attributes
-    from .measurements import DEFAULT_DENSITY, BodyMeasurer
+    from .measurements import DEFAULT_DENSITY
+    from .measurer import BodyMeasurer
 
     density = DEFAULT_DENSITY if density is None else density
     measurer = BodyMeasurer(model.mean_vertices, model.faces, density=density)

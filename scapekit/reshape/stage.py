@@ -168,7 +168,7 @@ class Reshaper:
     def __init__(self, scan, fit, model, regression, rig=None, *, throw=True, attributes="iso",
                  density=DEFAULT_DENSITY):
         from .landmarks import face_parts_on_scan, landmarks_on_scan, template_face_parts, template_landmarks
-        from .measurements import BodyMeasurer
+        from .measurer import BodyMeasurer
         from .transfer import DeformationTransfer
 
         if throw:

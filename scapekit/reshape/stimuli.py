@@ -35,139 +35,17 @@ import hashlib
 import io
 import itertools
 import os
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from typing import NamedTuple
-
 from .._progress import as_progress, steps
 from ..errors import BadInputError
-from .measurements import _ALIASES, resolve_name, unit_of
+from .grid import (MAX_VARIANTS, Grid, _grid, _split, _unit_tag, _variant_name, grid_variants,  # noqa: F401
+                   parse_change, parse_grid, parse_target)
 
-__all__ = ["parse_change", "parse_target", "parse_grid", "Grid", "grid_variants", "make_stimuli", "StimulusRendering", "MAX_VARIANTS"]
-
-#: a grid larger than this needs ``allow_many=True`` (``--yes`` on the command line).
-MAX_VARIANTS = 100
-_NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)"
-
-
-_HINT = "e.g. stature=+5, mass=-3, bmi=+10%"
-
-
-def parse_change(text: str, attributes: str = "iso") -> tuple[str, object]:
-    """``"stature=+10"`` → ``("stature", 10.0)``; ``"bmi=+10%"`` → ``("bmi", "+10%")``.
-
-    The value is in the measurement's unit (cm, kg, kg/m²) or a percentage of the scan's own
-    value; the name is resolved (``height`` is ``stature``), an unknown one refused with the
-    valid names and their units.
-    """
-    m = re.fullmatch(rf"\s*([A-Za-z_]+)\s*=\s*({_NUMBER})\s*(%?)\s*", text)
-    if not m:
-        raise BadInputError(f"{text!r}: expected NAME=VALUE in cm, kg or kg/m² (a change may be a percentage), "
-                            f"{_HINT}")
-    name = resolve_name(m.group(1), attributes)
-    value = float(m.group(2))
-    return name, (f"{value:+g}%" if m.group(3) else value)
-
-
-def parse_target(text: str, attributes: str = "iso") -> tuple[str, float]:
-    """``"stature=180"`` → ``("stature", 180.0)``: an absolute value in the measurement's unit
-    (a percentage is refused: it is a change, ``--set``)."""
-    name, value = parse_change(text, attributes)
-    if isinstance(value, str):
-        raise BadInputError(f"--target {text.strip()}: a target is an absolute value in {unit_of(name)}; "
-                            f"a percentage is a change (--set {text.strip()})")
-    return name, value
-
-
-class Grid(NamedTuple):
-    """One measurement's values in a stimulus grid: changes (signed, or percentages) or
-    absolute targets (unsigned)."""
-
-    name: str
-    values: list
-    kind: str = "change"
-
-
-def parse_grid(text: str, attributes: str = "iso") -> Grid:
-    """One ``--grid``: ``"bmi=-20%:+20%:10%"`` (a range of changes), ``"stature=-10:10:5"``,
-    ``"hip_girth=-2,0,3.5"`` (listed changes) or ``"bmi=18.5,22,25,30"`` (absolute targets).
-
-    Values written with a sign or a % are changes (a percentage of the scan's own value);
-    unsigned values are targets in the measurement's unit (cm, kg, kg/m²).
-    """
-    m = re.fullmatch(r"\s*([A-Za-z_]+)\s*=\s*(.+?)\s*", text)
-    usage = (f"{text!r}: expected NAME=START:STOP:STEP or NAME=V1,V2,... (a sign or % makes them changes), "
-             "e.g. bmi=-20%:+20%:10% or bmi=18.5,22,25")
-    if not m:
-        raise BadInputError(usage)
-    name, spec = resolve_name(m.group(1), attributes), m.group(2)
-    item = rf"({_NUMBER})\s*(%?)"
-    if re.fullmatch(rf"{item}\s*:\s*{item}\s*:\s*{item}", spec):
-        parts = [p.strip() for p in spec.split(":")]
-    elif re.fullmatch(rf"{item}(?:\s*,\s*{item})*", spec):
-        parts = [p.strip() for p in spec.split(",")]
-    else:
-        raise BadInputError(usage)
-    percent = [p.endswith("%") for p in parts]
-    if any(percent) and not all(percent):
-        raise BadInputError(f"{text!r}: give every value as a percentage or none (e.g. -20%:+20%:10%)")
-    numbers = [float(p.rstrip("%")) for p in parts]
-    is_range = ":" in spec
-    signed = any(p[0] in "+-" for p in (parts[:2] if is_range else parts))
-    kind = "change" if signed or all(percent) else "target"
-    if is_range:
-        start, stop, step = numbers
-        if step <= 0 or stop < start:
-            raise BadInputError(f"{text!r}: a range needs START <= STOP and a positive STEP")
-        count = int(np.floor((stop - start) / step + 1e-9)) + 1
-        if count > 10_000:
-            raise BadInputError(f"{text!r}: {count} values in one range is too many")
-        numbers = [round(start + i * step, 6) for i in range(count)]
-    if kind == "target" and min(numbers) <= 0:
-        raise BadInputError(f"{text!r}: unsigned values are absolute targets; write changes with a sign (+2, -1)")
-    values = [f"{v:+g}%" for v in numbers] if all(percent) else numbers
-    return Grid(name, values, kind)
-
-
-def _grid(g) -> Grid:
-    return g if isinstance(g, Grid) else Grid(*g)
-
-
-def grid_variants(grids) -> list[dict[str, object]]:
-    """Every combination of the grids' values, in a fixed order (the last grid varies fastest)."""
-    grids = [_grid(g) for g in grids]
-    names = [g.name for g in grids]
-    same = [_ALIASES.get(n, n).replace("height", "stature") for n in names]   # height is stature
-    if len(set(same)) != len(same):
-        raise BadInputError("each measurement may have one --grid only")
-    return [dict(zip(names, combo)) for combo in itertools.product(*[g.values for g in grids])]
-
-
-def _split(variant: dict, kinds: dict) -> tuple[dict, dict]:
-    """(changes, targets) of a variant."""
-    return ({k: v for k, v in variant.items() if kinds[k] == "change"},
-            {k: v for k, v in variant.items() if kinds[k] == "target"})
-
-
-def _variant_name(index: int, change: dict, kinds: dict | None = None) -> str:
-    kinds = kinds or {}
-    parts = []
-    for k, v in change.items():
-        if kinds.get(k) == "target":
-            parts.append(f"{k}={v:g}")
-        elif isinstance(v, str):
-            parts.append(f"{k}{v.replace('%', 'pct')}")
-        else:
-            parts.append(f"{k}{v:+g}")
-    return f"{index:04d}_" + ("_".join(parts) if parts else "base")
-
-
-def _unit_tag(name: str) -> str:
-    return {"cm": "cm", "kg": "kg", "kg/m²": "kg_m2"}[unit_of(name)]
+__all__ = ["make_stimuli", "StimulusRendering"]
 
 
 def _sha256(path: Path) -> str:
@@ -430,11 +308,7 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
     if len(variants) > MAX_VARIANTS and not allow_many:
         raise BadInputError(f"the grid makes {len(variants)} variants (more than {MAX_VARIANTS}); "
                             "pass --yes (allow_many=True) to write them all")
-    out_dir = Path(out_dir)
-    if not out_dir.parent.is_dir():
-        raise BadInputError(f"cannot write into {out_dir}: folder {out_dir.parent} does not exist")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise BadInputError(f"{out_dir} is a file; give a folder for the stimuli")
+    out_dir = _output_folder(out_dir)
     # Solve every variant first: a request outside the database fails before any file is written.
     for change in variants:
         reshaper.goals(*_split(change, kinds), correlated=correlated)
@@ -446,16 +320,7 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
     # One camera, scale and floor line for all variants, so the pictures compare at true size.
     render = _render_setup(reshaper, parts, rendering, out_dir)
     names = [_variant_name(i, change, kinds) for i, change in enumerate(variants)]
-    # What rebuilds a variant besides its β*: the fit (θ′ and placement), in the folder once.
-    from .._io import atomic_write_bytes
-
-    fit_bytes = reshaper.fit.to_bytes()
-    fit_path = out_dir / "fit.npz"
-    if not fit_path.is_file() or fit_path.read_bytes() != fit_bytes:
-        atomic_write_bytes(fit_path, fit_bytes)
-    rebuild = {"fit": fit_path.name, "fit_sha256": hashlib.sha256(fit_bytes).hexdigest(),
-               "scan_fingerprint": _scan_fingerprint(reshaper.scan),
-               "model_id": hashlib.sha256(np.ascontiguousarray(reshaper.model.mean_vertices).tobytes()).hexdigest()[:16]}
+    rebuild = _rebuild_record(reshaper, out_dir)
     rows: dict[str, dict] = {}
     todo = []
     for i, (name, change) in enumerate(zip(names, variants)):
@@ -507,6 +372,34 @@ def make_stimuli(reshaper, parts, grids, out_dir, *, correlated=False, scheduler
     for stale in out_dir.glob(".*.tmp"):          # left by a writer that died mid-file (redone since)
         stale.unlink(missing_ok=True)
     return [rows[n] for n in names]
+
+
+def _output_folder(out_dir) -> Path:
+    out_dir = Path(out_dir)
+    if not out_dir.parent.is_dir():
+        raise BadInputError(f"cannot write into {out_dir}: folder {out_dir.parent} does not exist")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise BadInputError(f"{out_dir} is a file; give a folder for the stimuli")
+    return out_dir
+
+
+def _rebuild_record(reshaper, out_dir: Path) -> dict:
+    """What rebuilds a variant besides its β*: the fit (θ′ and placement), written into the
+    folder once, and the scan's and model's fingerprints — manifest columns of every row."""
+    from dataclasses import replace
+
+    from .._io import atomic_write_bytes
+
+    # the fit without its run times (info's *_s), so two runs write the same bytes
+    fit = reshaper.fit
+    fit_bytes = replace(fit, info={k: v for k, v in fit.info.items() if not k.endswith("_s")}).to_bytes()
+    fit_path = out_dir / "fit.npz"
+    if not fit_path.is_file() or fit_path.read_bytes() != fit_bytes:
+        atomic_write_bytes(fit_path, fit_bytes)
+    model_bytes = np.ascontiguousarray(reshaper.model.mean_vertices).tobytes()
+    return {"fit": fit_path.name, "fit_sha256": hashlib.sha256(fit_bytes).hexdigest(),
+            "scan_fingerprint": _scan_fingerprint(reshaper.scan),
+            "model_id": hashlib.sha256(model_bytes).hexdigest()[:16]}
 
 
 def _scan_fingerprint(scan) -> str:

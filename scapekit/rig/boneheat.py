@@ -47,11 +47,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from .._checks import as_choice, as_faces, as_points, as_positive, as_weights
 from ..errors import BadInputError
-from ..geometry import cotangent_laplacian, spd_solver, usable_faces, vertex_areas
+from ..geometry import cotangent_laplacian, spd_solver, usable_faces, vertex_areas, vertex_components
 from ..geometry.sparse_solve import MASS_REGULARIZATION
 from .transfer import barycentric_weights, normalize_rows
 
@@ -227,13 +226,9 @@ class BoneHeatSolver:
         self.kept = self.faces[good]
         self.mass = vertex_areas(self.vertices, self.kept)
         self.laplacian = cotangent_laplacian(self.vertices, self.kept)
-        n, kept = len(self.vertices), self.kept
-        rows = np.concatenate([kept[:, 0], kept[:, 1], kept[:, 2]])
-        cols = np.concatenate([kept[:, 1], kept[:, 2], kept[:, 0]])
-        graph = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-        self.n_islands, self.labels = connected_components(graph, directed=False)
+        self.n_islands, self.labels = vertex_components(self.kept, len(self.vertices))
         self.tree = igl.AABB()
-        self.tree.init(self.vertices, kept)
+        self.tree.init(self.vertices, self.kept)
         self.setup_seconds = time.perf_counter() - tic
 
     def solve(self, heads, tails, *, deform=None, heat_constant=1.0, n_candidates=8,

@@ -13,6 +13,7 @@ import numpy as np
 from ..errors import BadInputError
 from ..geometry.triangle_normals import _cross_products
 from ..geometry.usable_faces import _usable_faces
+from ..geometry.vertex_components import vertex_components
 from ..geometry.vertex_normals import _vertex_normals
 from ._formats import _too_many_faces
 
@@ -141,9 +142,6 @@ def _surface(path, points, faces, welded, warn_duplicates):
     body-sized pieces side by side (two people) with :func:`_check_figures`, once a support
     (a floor is such a piece) is removed.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     warnings = []
     inverse, n_unique = welded
     if warn_duplicates and n_unique < len(points):
@@ -177,8 +175,7 @@ def _surface(path, points, faces, welded, warn_duplicates):
         warnings.append(f"{path}: {int((uses > 2).sum()):,} edges are shared by more than two "
                         "triangles (non-manifold); fitting and rigging cope with them")
 
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n_unique, n_unique))
-    _, labels = connected_components(graph, directed=False)
+    _, labels = vertex_components(tri, n_unique)
     area = np.linalg.norm(cross[keep], axis=1)
     piece = labels[tri[:, 0]]
     share = np.bincount(piece, weights=area, minlength=labels.max() + 1) / max(area.sum(), 1e-300)
