@@ -218,8 +218,8 @@ free = reshaper.reshape({"height": 8.0}, correlated=True)
 print("height +8 cm, the others following the database:")
 table(free)
 now = dict(zip(reshaper.names, reshaper.before))
-target = reshaper.reshape(targets={"stature": now["stature"] + 5, "hip_girth": now["hip_girth"] + 2})
-print("targets: stature = before + 5 cm, hip girth = before + 2 cm:")
+target = reshaper.reshape(targets={"stature": now["stature"] + 5, "waist_girth": now["waist_girth"] - 2})
+print("targets: stature = before + 5 cm, waist girth = before − 2 cm:")
 table(target)
 
 # %% [markdown]
@@ -238,8 +238,11 @@ except Exception as exc:
 # offline renderer `scapekit stimuli` uses for its PNGs.
 
 # %%
+# The database decides what is reachable: BMI 10 % up if that stays inside its span, else down.
+bmi_now, (_, bmi_high) = dict(zip(reshaper.names, reshaper.before))["bmi"], regression.span("bmi")
+bmi_step = 10 if 1.1 * bmi_now <= bmi_high else -10
 variants = [("stature −8 cm", {"stature": -8.0}), ("original", {}), ("stature +8 cm", {"stature": 8.0}),
-            ("BMI +15 %", {"bmi": "+15%"}), ("inseam +6 cm", {"inseam": 6.0})]
+            (f"BMI {bmi_step:+d} %", {"bmi": f"{bmi_step:+d}%"}), ("inseam +6 cm", {"inseam": 6.0})]
 upright = fit.rotation  # undo the scan's yaw for the pictures
 fig, axes = plt.subplots(1, len(variants), figsize=(3.0 * len(variants), 4.2))
 for ax, (label, change) in zip(axes, variants):
@@ -260,6 +263,7 @@ plt.show()
 # are the file's, not the solver's.
 
 # %%
+from scapekit.errors import BadInputError  # noqa: E402
 from scapekit.export import AvatarParts, write_avatar  # noqa: E402
 
 series_dir = Path(tempfile.mkdtemp(prefix="scapekit-05-bmi-"))
@@ -267,7 +271,13 @@ parts = AvatarParts.from_rig(scan, rig, animate=False)
 steps_pct = (-20, -10, 0, 10, 20)
 fig, axes = plt.subplots(1, len(steps_pct), figsize=(2.8 * len(steps_pct), 5.0))
 for ax, pct in zip(axes, steps_pct):
-    r = reshaper.reshape({"bmi": f"{pct:+d}%"})
+    try:
+        r = reshaper.reshape({"bmi": f"{pct:+d}%"})
+    except BadInputError as exc:                    # a small (CI) database spans less
+        ax.set(title=f"BMI {pct:+d} %: refused")
+        ax.text(0.5, 0.5, str(exc)[:60] + "…", ha="center", wrap=True, fontsize=7, transform=ax.transAxes)
+        ax.axis("off")
+        continue
     glb = write_avatar(series_dir / f"bmi{pct:+d}.glb", parts, r.vertices, r.joints)
     m = reshaper.measure_file(glb, r.betas, shift=parts.shift)
     c = r.vertices.mean(axis=0)
@@ -314,14 +324,14 @@ renderer = Renderer(scan.faces, look="neutral")
 rows = []
 for dh in (-6.0, 0.0, 6.0):
     row = []
-    for dw in (0, 10):
+    for dw in (0, bmi_step):
         v = reshaper.reshape({"stature": dh, "bmi": f"{dw:+d}%"}).vertices
         row.append(renderer.image((v - v.mean(axis=0)) @ upright + v.mean(axis=0), cam))
     rows.append(sheet(row))
 grid = np.concatenate(rows, axis=0)
 fig, ax = plt.subplots(figsize=(4.4, 6.6))
 ax.imshow(grid)
-ax.set(title="stature −6 / 0 / +6 cm (rows), BMI +0 / +10 % (columns)")
+ax.set(title=f"stature −6 / 0 / +6 cm (rows), BMI +0 / {bmi_step:+d} % (columns)")
 ax.axis("off")
 plt.show()
 print({k: renderer.describe()[k] for k in ("look", "antialiasing", "shading")})
@@ -408,7 +418,7 @@ plt.show()
 from scapekit.reshape.stimuli import make_stimuli, parse_grid  # noqa: E402
 
 batch = Path(tempfile.mkdtemp(prefix="scapekit-05-stimuli-")) / "stimuli"
-grids = [parse_grid("stature=-4:4:8"), parse_grid("bmi=-10%:+10%:20%")]
+grids = [parse_grid("stature=-4:4:8"), parse_grid(f"bmi=+0%,{bmi_step:+d}%")]  # bmi_step: §7
 parts = AvatarParts.from_rig(scan, rig)
 first = make_stimuli(reshaper, parts, grids, batch, workers=0)
 (batch / first[-1]["glb"]).unlink()  # "killed" while writing the last variant

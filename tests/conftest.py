@@ -31,6 +31,14 @@ def model(database, template):
     return build_model(database, template=template, explained=1.0)
 
 
+@pytest.fixture(scope="session")
+def course_cache(tmp_path_factory):
+    """One private model cache for the course notebooks, wherever they run (nbclient in
+    test_notebooks, JupyterLab in test_browser): the first builds the 60-body model and the
+    fit's saved programs, the others load them, as a student's later notebooks do."""
+    return tmp_path_factory.mktemp("course-cache")
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(0)

@@ -87,7 +87,7 @@ def artifacts() -> Path:
 
 
 @pytest.fixture
-def jupyterlab(tmp_path):
+def jupyterlab(tmp_path, course_cache):
     """A JupyterLab server on 127.0.0.1 serving a student's course folder, as ``scapekit lab``
     makes it, with a plain script beside the notebooks."""
     pytest.importorskip("jupytext")
@@ -123,7 +123,7 @@ def jupyterlab(tmp_path):
     notes.write_text(json.dumps({"fetchNews": "false", "checkForUpdates": False}))
 
     env = dict(os.environ, **KERNEL_ENV,
-               SCAPEKIT_CACHE=str(tmp_path / "cache"),
+               SCAPEKIT_CACHE=str(course_cache),
                JUPYTER_CONFIG_DIR=str(config),
                JUPYTER_DATA_DIR=str(home / "data"),
                JUPYTER_RUNTIME_DIR=str(home / "runtime"),

@@ -199,7 +199,8 @@ def test_a_damaged_cached_regression_is_rebuilt(cache, model):
     path.write_bytes(path.read_bytes()[:100])
     with pytest.warns(CacheWarning, match="cached regression.*truncated"):
         again = load_or_build_regression(model)
-    np.testing.assert_array_equal(again.coef, first.coef)
+    np.testing.assert_array_equal(again.table, first.table)
+    np.testing.assert_array_equal(again.betas, first.betas)
     assert check_entry(path, kind="regression") is None
 
 

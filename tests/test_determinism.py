@@ -14,17 +14,17 @@ from pathlib import Path
 
 import pytest
 
-# One process: a small model (cached in SCAPEKIT_CACHE), a synthetic scan, a short fit, the rig,
+# One process: a small model (built by the first process into SCAPEKIT_CACHE, loaded by the
+# others: the model's own determinism is test_model's), a synthetic scan, a short fit, the rig,
 # then a stimulus grid written in this process (workers=1), slowly if SLOW is set so a test can
 # kill it between two variants.
 JOB = textwrap.dedent('''
     import os, sys, time
     from pathlib import Path
     import numpy as np
-    from scapekit.database import synthesize_bodies
     from scapekit.export import AvatarParts
     from scapekit.fit import FitOptions, fit_scan
-    from scapekit.model import build_model
+    from scapekit.model import load_or_build_model
     from scapekit.reshape import Reshaper, build_regression
     from scapekit.reshape import stimuli
     from scapekit.rig import rig_scan
@@ -34,7 +34,7 @@ JOB = textwrap.dedent('''
     out, scan_path = Path(sys.argv[1]), Path(sys.argv[2])
     if not scan_path.exists():
         make_synthetic_scan(1010, pose="rest", target_verts=15000, noise_mm=0.5, yaw=0.2).write(scan_path)
-    model = build_model(synthesize_bodies(40, seed=3), explained=0.95)
+    model = load_or_build_model(40, seed=3, explained=0.95)
     scan = load_scan(scan_path)
     fit = fit_scan(scan, model, options=FitOptions(max_rounds=4, min_rounds=4, hypothesis_rounds=2, seed=7))
     rig = rig_scan(scan, fit, model, method="barycentric", throw=False)
@@ -78,7 +78,8 @@ def test_two_processes_write_identical_bytes(job):
         stdout, stderr = p.communicate(timeout=600)
         assert p.returncode == 0, stderr[-2000:]
     a, b = _files(root / "a"), _files(root / "b")
-    assert len(a) == 3 * 6 + 2  # a GLB and front + left PNGs per variant, manifest.csv, render.json
+    # a GLB and front + left PNGs per variant, manifest.csv, render.json, fit.npz
+    assert len(a) == 3 * 6 + 3 and "fit.npz" in a
     assert a == b
 
 
@@ -98,7 +99,7 @@ def test_a_killed_batch_leaves_complete_files_and_resumes(job):
     with (out / "manifest.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     listed = {r[k[:-len("_sha256")]] for r in rows for k in r if k.endswith("_sha256")}
-    on_disk = {f.name for f in out.iterdir()} - {"manifest.csv", "render.json"}
+    on_disk = {f.name for f in out.iterdir()} - {"manifest.csv", "render.json", "fit.npz"}
     assert len(rows) == 2 and on_disk == listed  # only complete files, all of them listed
     for r in rows:
         assert hashlib.sha256((out / r["glb"]).read_bytes()).hexdigest() == r["glb_sha256"]

@@ -63,10 +63,9 @@ def test_student_version_is_the_notebook_without_its_solutions(path):
 
 
 @pytest.fixture(scope="module")
-def shared_cache(tmp_path_factory):
-    """One private model cache for all the notebooks: the first builds the 60-body model, the
-    others load it (as a student's later notebooks do)."""
-    return tmp_path_factory.mktemp("scapekit-cache")
+def shared_cache(course_cache):
+    """The course's model cache (conftest.py): built once, by the first notebook to run."""
+    return course_cache
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
