@@ -120,6 +120,7 @@ _KERNELS = {
     "usable_faces": lambda F: geometry.usable_faces(TETRA_V, F),
     "mean_value_coordinates": lambda F: geometry.mean_value_coordinates(TETRA_V, F, np.zeros((1, 3))),
     "PoissonReconstruction": lambda F: geometry.PoissonReconstruction(TETRA_V, F),
+    "vertex_components": lambda F: geometry.vertex_components(F, len(TETRA_V)),
 }
 
 
