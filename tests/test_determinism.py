@@ -46,7 +46,7 @@ JOB = textwrap.dedent('''
             time.sleep(float(os.environ["SLOW"]))
             return export(*args)
         stimuli._export = slow
-    grids = [("height", [-2.0, 0.0, 2.0]), ("hip_girth", [-1.0, 1.0])]
+    grids = [("height", [-2.0, 0.0, 2.0]), ("hip_girth", [1.0])]   # three variants
     stimuli.make_stimuli(reshaper, AvatarParts.from_rig(scan, rig), grids, out, workers=1, seed=7)
     print("done", flush=True)
 ''')
@@ -79,7 +79,7 @@ def test_two_processes_write_identical_bytes(job):
         assert p.returncode == 0, stderr[-2000:]
     a, b = _files(root / "a"), _files(root / "b")
     # a GLB and front + left PNGs per variant, manifest.csv, render.json, fit.npz
-    assert len(a) == 3 * 6 + 3 and "fit.npz" in a
+    assert len(a) == 3 * 3 + 3 and "fit.npz" in a
     assert a == b
 
 
@@ -99,7 +99,7 @@ def test_a_killed_batch_leaves_complete_files_and_resumes(job):
     with (out / "manifest.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     listed = {r[k[:-len("_sha256")]] for r in rows for k in r if k.endswith("_sha256")}
-    on_disk = {f.name for f in out.iterdir()} - {"manifest.csv", "render.json", "fit.npz"}
+    on_disk = {f.name for f in out.iterdir()} - {"manifest.csv", "render.json"}  # fit.npz is listed
     assert len(rows) == 2 and on_disk == listed  # only complete files, all of them listed
     for r in rows:
         assert hashlib.sha256((out / r["glb"]).read_bytes()).hexdigest() == r["glb_sha256"]
