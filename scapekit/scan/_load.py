@@ -32,6 +32,31 @@ __all__ = ["load_scan"]
 _HEIGHT_CM = (40.0, 260.0)  # a given stature outside this is a typo (metres, millimetres)
 
 
+def _checked_options(units, up, max_faces, height_cm):
+    """load_scan's options checked: (units, up, height_cm), or a one-line BadInputError."""
+    units = _check_choice(units, UNIT_SCALES, "units")
+    up = _check_choice(None if up is None else str(up).lower().lstrip("+"), UP_ROTATIONS, "up")
+    if isinstance(max_faces, bool) or not isinstance(max_faces, (int, np.integer)) or max_faces < 1:
+        raise BadInputError(f"max_faces must be a positive whole number, got {max_faces!r}")
+    return units, up, _check_height(height_cm, units)
+
+
+def _found_up(path, points, surface, cross, weights, figures, detected, find_supports):
+    """The file's up axis when none is given: the floor's normal if it stands on one, else its
+    longest axis, its sign from how the feet end and the head end spread (:func:`_detect_up`);
+    ``detected`` records which."""
+    up = floor_up(points, surface, cross) if find_supports else None
+    if up is not None:
+        detected["up"] = "floor"
+        return up
+    try:
+        up, detected["end_spread_ratio"] = _detect_up(path, points, weights)
+    except BadInputError:
+        _check_figures(path, points, surface, *figures)  # two people say so first
+        raise
+    return up
+
+
 def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | None = None,
               height_cm: float | None = None, find_supports: bool = True,
               max_faces: int = 3_000_000) -> Scan:
@@ -117,11 +142,7 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
     1.8
     """
     path = Path(path)
-    units = _check_choice(units, UNIT_SCALES, "units")
-    up = _check_choice(None if up is None else str(up).lower().lstrip("+"), UP_ROTATIONS, "up")
-    if isinstance(max_faces, bool) or not isinstance(max_faces, (int, np.integer)) or max_faces < 1:
-        raise BadInputError(f"max_faces must be a positive whole number, got {max_faces!r}")
-    height_cm = _check_height(height_cm, units)
+    units, up, height_cm = _checked_options(units, up, max_faces, height_cm)
 
     file_type = _check_file(path)
     _check_declared_faces(path, file_type, max_faces)
@@ -152,15 +173,7 @@ def load_scan(path: str | os.PathLike, *, units: str | None = None, up: str | No
         "end_spread_ratio": None,
     }
     if up is None:
-        up = floor_up(points, surface, cross) if find_supports else None
-        if up is not None:
-            detected["up"] = "floor"
-        else:
-            try:
-                up, detected["end_spread_ratio"] = _detect_up(path, points, weights)
-            except BadInputError:
-                _check_figures(path, points, surface, *figures)  # two people say so first
-                raise
+        up = _found_up(path, points, surface, cross, weights, figures, detected, find_supports)
     rotation = UP_ROTATIONS[up]
     outward = -1.0 if _outwardness(points, surface, cross, weights) < _FLIPPED else 1.0
 
