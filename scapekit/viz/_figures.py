@@ -22,7 +22,6 @@ kept alive by pyplot's figure registry.
 from __future__ import annotations
 
 import os
-import uuid
 from dataclasses import dataclass
 from typing import Optional, Sequence
 
@@ -276,9 +275,8 @@ def save_figure(fig, path, **savefig_kwargs) -> str:
     """Save a figure atomically: never leaves a partial file at ``path``.
 
     The figure is written to a hidden temporary file in the destination
-    folder and then moved onto ``path`` with :func:`os.replace` (atomic on
-    POSIX and Windows for the same filesystem).  On any error the temporary
-    file is removed and the exception re-raised.
+    folder and then moved onto ``path`` (:func:`scapekit._io.atomic_path`).
+    On any error the temporary file is removed and the exception re-raised.
 
     Parameters
     ----------
@@ -300,23 +298,10 @@ def save_figure(fig, path, **savefig_kwargs) -> str:
     if isinstance(fig, Axes):
         fig = fig.figure
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
     ext = os.path.splitext(path)[1].lstrip(".").lower()
     fmt = savefig_kwargs.pop("format", None) or ext or "png"
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.{uuid.uuid4().hex}.tmp")
-    # os.open with 0o666 lets the process umask set the final permissions
-    # (tempfile would create a 0600 file).
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=fmt, **savefig_kwargs)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    from .._io import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fig.savefig(fh, format=fmt, **savefig_kwargs)
     return path

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -53,21 +51,13 @@ def write_clip(path, frames, *, fps, fmt=None) -> Path:
         raise BadInputError(f"unknown clip format {fmt!r}; valid formats: {', '.join(FORMATS)}")
     if not path.parent.is_dir():
         raise BadInputError(f"cannot write {path}: folder {path.parent} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    from ..._io import atomic_path
+
+    with atomic_path(path) as tmp:
         if fmt == "mp4":
             _write_mp4(tmp, frames, fps)
         else:
             _write_gif(tmp, frames, fps)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
