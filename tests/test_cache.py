@@ -218,7 +218,7 @@ RACER = textwrap.dedent('''
 ''')
 
 
-@pytest.mark.parametrize("n_processes", [2, 4])
+@pytest.mark.parametrize("n_processes", [2])  # 4 and more: bench/bench_cache.py --racers
 def test_processes_racing_on_an_empty_cache_build_one_model(tmp_path, n_processes):
     script, go = tmp_path / "racer.py", tmp_path / "go"
     script.write_text(RACER)
