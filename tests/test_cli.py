@@ -41,3 +41,16 @@ def test_model_command_writes_model_and_pictures(tmp_path):
 def test_usage_errors_exit_2(argv):
     r = run(*argv)
     assert r.returncode == 2
+
+
+def test_top_level_help_lists_every_command(capsys):
+    # argparse %-formats help strings: a '%' in a command's docstring once broke `scapekit --help`
+    from scapekit.cli import build_parser
+
+    with pytest.raises(SystemExit) as exit_:
+        build_parser().parse_args(["--help"])
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
+    for command in ("model", "demo", "fit", "rig", "reshape", "stimuli", "figures", "lab", "cache"):
+        assert f"    {command} " in out
+    assert "% change" in out

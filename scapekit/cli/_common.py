@@ -82,10 +82,16 @@ def write_outputs(*writes) -> int:
     return 0
 
 
+def command_help(func) -> str:
+    """A command's one-line help: its docstring's first line, ``%`` escaped for argparse (which
+    %-formats help strings: an unescaped ``%`` broke ``scapekit --help``)."""
+    return func.__doc__.splitlines()[0].replace("%", "%%")
+
+
 def add_scan_command(sub, func, *, output_help: str, force_help: str, avatar: bool = True):
     """The parser of a command that reads a scan: the scan, ``-o``, and the scan options
     (``avatar``: the command writes the scan itself, so ``--keep-support`` applies)."""
-    p = sub.add_parser(func.__name__.removeprefix("cmd_"), help=func.__doc__.splitlines()[0])
+    p = sub.add_parser(func.__name__.removeprefix("cmd_"), help=command_help(func))
     p.add_argument("scan", help=SCAN_FORMATS)
     p.add_argument("-o", "--output", required=True, help=output_help)
     p.add_argument("--units", choices=["m", "dm", "cm", "mm", "in", "km"], help="override unit detection")

@@ -8,7 +8,7 @@ checked when opened and rebuilt if damaged, so clearing it is never needed for c
 
 from __future__ import annotations
 
-from ._common import progress
+from ._common import command_help, progress
 
 
 def cmd_cache(args) -> int:
@@ -24,7 +24,7 @@ def cmd_cache(args) -> int:
 
 
 def add_cache(sub) -> None:
-    p = sub.add_parser("cache", help=cmd_cache.__doc__.splitlines()[0])
+    p = sub.add_parser("cache", help=command_help(cmd_cache))
     p.add_argument("action", choices=["info", "clear"], help="info: list entries and check them; clear: remove them")
     p.add_argument("--verify", action="store_true",
                    help="with info: hash every entry in full (slower; catches damage the quick check misses)")

@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 from ..errors import ScapekitError
-from ._common import output_folder, progress
+from ._common import command_help, output_folder, progress
 
 
 def _check_bodies(n: int) -> None:
@@ -67,7 +67,7 @@ def cmd_figures(args) -> int:
 
 
 def _add_model_command(sub, func, default_out: str):
-    p = sub.add_parser(func.__name__.removeprefix("cmd_"), help=func.__doc__.splitlines()[0])
+    p = sub.add_parser(func.__name__.removeprefix("cmd_"), help=command_help(func))
     p.add_argument("-o", "--output", default=default_out, help="output folder")
     p.add_argument("--bodies", type=int, default=1000, help="database size (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="database seed (default 0)")
@@ -91,7 +91,7 @@ def add_demo(sub) -> None:
 
 
 def add_figures(sub) -> None:
-    p = sub.add_parser("figures", help=cmd_figures.__doc__.splitlines()[0])
+    p = sub.add_parser("figures", help=command_help(cmd_figures))
     p.add_argument("-o", "--output", default="paper-figures", help="output folder (default paper-figures)")
     p.add_argument("--bodies", type=int, default=1000, help="database size of the model (default 1000)")
     p.add_argument("--scan-verts", type=int, default=60_000, metavar="N",
