@@ -14,7 +14,7 @@ from scapekit.errors import BadInputError
 from scapekit.reshape import (DEFAULT_DENSITY, ISO_MEASUREMENTS, BodyMeasurer, landmarks_on_scan, measure,
                               resolve_name, template_face_parts, template_landmarks, unit_of)
 from scapekit.reshape.girths import (boundary_edges, convex_girth, crown_height, enclosed_volume, floor_plane,
-                                     plane_section, stature)
+                                     hull_2d, hull_contains, plane_section, section_loops, stature)
 
 UP = np.array([0.0, 1.0, 0.0])
 
@@ -81,6 +81,44 @@ def test_a_tape_spans_concavities_and_skips_what_it_is_not_given():
     assert both == pytest.approx(2 * n * r * np.sin(np.pi / n) + 2 * 0.2, rel=1e-3)
     one = convex_girth(plane_section(V, F, [0, 0.5, 0], UP, subset=np.arange(len(F1))), UP)
     assert one == pytest.approx(2 * n * r * np.sin(np.pi / n), rel=1e-12)
+
+
+def test_the_compiled_hull_is_qhulls(rng):
+    """hull_2d (written out for the slider) against scipy's qhull: the same vertices, the same
+    perimeter, on random clouds, a grid with collinear points, and a line (the tape doubles back)."""
+    from scipy.spatial import ConvexHull
+
+    clouds = [rng.normal(size=(n, 2)) for n in (3, 4, 10, 300)]
+    clouds.append(np.stack(np.meshgrid(np.arange(5.0), np.arange(4.0)), -1).reshape(-1, 2))
+    for P in clouds:
+        qh = ConvexHull(P)
+        ours = hull_2d(P)
+        assert sorted(ours.tolist()) == sorted(qh.vertices.tolist())
+        Q = P[ours]
+        signed = np.sum(Q[:, 0] * np.roll(Q[:, 1], -1) - np.roll(Q[:, 0], -1) * Q[:, 1]) / 2
+        assert signed == pytest.approx(qh.volume, rel=1e-12)                # counter-clockwise
+        assert convex_girth(np.c_[P[:, 0], np.zeros(len(P)), P[:, 1]], UP) == pytest.approx(qh.area, rel=1e-12)
+        inner = rng.uniform(P.min(0), P.max(0), size=(200, 2))
+        inside = (inner @ qh.equations[:, :2].T + qh.equations[:, 2] <= 1e-9).all(axis=1)
+        assert np.array_equal(hull_contains(Q, inner), inside)
+    line = np.c_[np.linspace(0, 0.3, 7), np.zeros(7), np.zeros(7)]
+    assert convex_girth(line, UP) == pytest.approx(0.6)
+
+
+def test_section_loops_separate_the_pieces_a_plane_cuts():
+    """Two cylinders apart: the plane cuts two loops, one each; a ring with a hole
+    (one face removed) is one open piece."""
+    n = 48
+    V1, F1 = _prism(0.05, 0.05, 1.0, n)
+    V, F = np.concatenate([V1, V1 + [0.3, 0, 0]]), np.concatenate([F1, F1 + len(V1)])
+    from scapekit.reshape.girths import _section
+
+    ends, keys = _section(V, F, np.array([0, 0.5, 0]), UP, keys=True)
+    label = section_loops(keys)
+    assert sorted(np.bincount(label).tolist()) == [2 * n, 2 * n]                 # two triangles a side
+    assert np.ptp(ends[label == label[0]][:, :, 0]) < 0.11                    # one cylinder each
+    ends, keys = _section(V1, np.delete(F1, 0, axis=0), np.array([0, 0.5, 0]), UP, keys=True)
+    assert np.bincount(section_loops(keys)).tolist() == [2 * n - 1]
 
 
 def test_closed_mesh_volume_against_the_analytic_value():
@@ -229,7 +267,10 @@ def test_a_holed_scan_is_closed_by_the_fitted_body_and_says_so(template, templat
     parts = template_face_parts()[~cut]
     closed = measure(Vs, landmarks, Fs, parts=parts, closing=(V, F))
     assert any("closed by" in note for note in closed.notes)
-    assert closed["stature"] == pytest.approx(template_iso["stature"], abs=0.1)
+    # the closed soles are the body's own, noise-free: their lowest point is the floor (0 here),
+    # where the whole template's reading denoises its floor ~1 mm up; the crown is the same
+    assert closed.floor["offset"] == pytest.approx(V[:, 1].min(), abs=1e-9)
+    assert closed["stature"] == pytest.approx(template_iso["stature"], abs=0.15)
     assert closed["mass"] == pytest.approx(template_iso["mass"], rel=5e-3)
     open_ = measure(Vs, landmarks, Fs, parts=parts)
     assert "mass" not in open_ and "bmi" not in open_ and any("not closed" in n for n in open_.notes)

@@ -44,6 +44,10 @@ __all__ = ["plane_section", "section_loops", "convex_girth", "enclosed_volume", 
 MAX_TILT_DEG = 25.0
 #: sole points within this height (metres) of a candidate floor plane count as resting on it.
 CONTACT_BAND = 0.004
+#: a leaning floor is taken only when the body stands this much straighter (degrees) on it
+#: than on the level one: a body that leans a degree or two by its pose, not by the scan,
+#: would otherwise flip between the two readings under a small change of shape.
+LEAN_MARGIN_DEG = 1.0
 #: the crown is fitted to the head points within this drop (metres) of the highest one ...
 CROWN_DROP = 0.02
 #: ... and this horizontal radius (metres) around it.
@@ -79,44 +83,111 @@ def plane_basis(normal) -> np.ndarray:
 def _section(V, F, origin, normal, keys=False):
     """Unchecked core of :func:`plane_section`: (m, 2, 3) segment end points; with ``keys``
     also (m, 2) ids of the crossed edges they lie on (shared by neighbouring segments)."""
-    h = (V - origin) @ normal
-    above = h[F] >= 0.0                                           # (k, 3)
-    crossed = above.any(axis=1) & ~above.all(axis=1)
-    if not crossed.any():
-        empty = np.zeros((0, 2, 3))
-        return (empty, np.zeros((0, 2), np.int64)) if keys else empty
-    Fc, Ac, Hc = F[crossed], above[crossed], h[F[crossed]]
-    # The lone vertex (the one on its own side) and the two edges leaving it.
-    lone = np.where(Ac.sum(axis=1) == 1, np.argmax(Ac, axis=1), np.argmin(Ac, axis=1))
-    rows = np.arange(len(Fc))
-    a = Fc[rows, lone]
-    ends, ids = [], []
-    for step in (1, 2):
-        other = (lone + step) % 3
-        b = Fc[rows, other]
-        ha, hb = Hc[rows, lone], Hc[rows, other]
-        t = ha / (ha - hb)
-        ends.append(V[a] + t[:, None] * (V[b] - V[a]))
-        ids.append(np.minimum(a, b).astype(np.int64) * len(V) + np.maximum(a, b))
-    ends = np.stack(ends, axis=1)
-    return (ends, np.stack(ids, axis=1)) if keys else ends
+    o = np.asarray(origin, dtype=np.float64)
+    n = np.asarray(normal, dtype=np.float64)
+    ends, ids = _section_kernel(np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64),
+                                o[0], o[1], o[2], n[0], n[1], n[2])
+    return (ends, ids) if keys else ends
+
+
+@njit(cache=True, nogil=True)
+def _section_kernel(V, F, o0, o1, o2, n0, n1, n2):  # pragma: no cover - compiled
+    """The section of :func:`_section`, compiled: the slider reads eight sections a step, and
+    NumPy's dozen array passes per section cost more than the cut itself on a small band.
+
+    A vertex with h = (v − o)·n ≥ 0 is above. A crossed triangle has one vertex alone on its
+    side; its two edges leaving it hold the segment's ends, at t = h_a / (h_a − h_b)."""
+    m = F.shape[0]
+    nv = V.shape[0]
+    h = np.empty(3)
+    above = np.empty(3, np.bool_)
+    crossed = np.zeros(m, np.bool_)
+    count = 0
+    for f in range(m):
+        n_above = 0
+        for c in range(3):
+            v = F[f, c]
+            h[c] = (V[v, 0] - o0) * n0 + (V[v, 1] - o1) * n1 + (V[v, 2] - o2) * n2
+            if h[c] >= 0.0:
+                n_above += 1
+        if 0 < n_above < 3:
+            crossed[f] = True
+            count += 1
+    ends = np.empty((count, 2, 3))
+    ids = np.empty((count, 2), np.int64)
+    r = 0
+    for f in range(m):
+        if not crossed[f]:
+            continue
+        n_above = 0
+        for c in range(3):
+            v = F[f, c]
+            h[c] = (V[v, 0] - o0) * n0 + (V[v, 1] - o1) * n1 + (V[v, 2] - o2) * n2
+            above[c] = h[c] >= 0.0
+            if above[c]:
+                n_above += 1
+        lone = 0
+        for c in range(3):           # the vertex alone on its side (the first, as np.argmax/argmin)
+            if above[c] == (n_above == 1):
+                lone = c
+                break
+        a = F[f, lone]
+        for step in range(2):
+            other = (lone + 1 + step) % 3
+            b = F[f, other]
+            t = h[lone] / (h[lone] - h[other])
+            for d in range(3):
+                ends[r, step, d] = V[a, d] + t * (V[b, d] - V[a, d])
+            ids[r, step] = min(a, b) * nv + max(a, b)
+        r += 1
+    return ends, ids
 
 
 def section_loops(keys) -> np.ndarray:
     """The connected piece (loop, or open curve where the mesh has a hole) of each section
-    segment: (m,) labels 0..k−1, from the crossed-edge ids of :func:`_section`."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    keys = np.asarray(keys)
+    segment: (m,) labels 0..k−1, from the crossed-edge ids of :func:`_section` (segments
+    sharing a crossed edge are joined; union–find, compiled)."""
+    keys = np.ascontiguousarray(keys, dtype=np.int64)
     if len(keys) == 0:
         return np.zeros(0, np.int64)
-    unique, inverse = np.unique(keys.ravel(), return_inverse=True)
-    pairs = inverse.reshape(-1, 2)
-    n = len(unique)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
-    return label[pairs[:, 0]]
+    return _loop_labels(keys.reshape(-1, 2))
+
+
+@njit(cache=True, nogil=True)
+def _loop_labels(keys):  # pragma: no cover - compiled
+    m = keys.shape[0]
+    flat = keys.ravel()
+    order = np.argsort(flat)
+    node = np.empty(2 * m, np.int64)
+    k = -1
+    for r in range(2 * m):
+        i = order[r]
+        if r == 0 or flat[i] != flat[order[r - 1]]:
+            k += 1
+        node[i] = k
+    parent = np.arange(k + 1)
+    for s in range(m):
+        a, b = node[2 * s], node[2 * s + 1]
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        while parent[b] != b:
+            parent[b] = parent[parent[b]]
+            b = parent[b]
+        if a != b:
+            parent[max(a, b)] = min(a, b)
+    label = np.full(k + 1, -1, np.int64)
+    out = np.empty(m, np.int64)
+    n_labels = 0
+    for s in range(m):
+        a = node[2 * s]
+        while parent[a] != a:
+            a = parent[a]
+        if label[a] < 0:
+            label[a] = n_labels
+            n_labels += 1
+        out[s] = label[a]
+    return out
 
 
 def plane_section(vertices, faces, origin, normal, *, subset=None) -> np.ndarray:
@@ -148,15 +219,78 @@ def plane_section(vertices, faces, origin, normal, *, subset=None) -> np.ndarray
 
 
 def _hull_perimeter(points2d) -> float:
-    if len(points2d) < 3:
+    """Perimeter of the 2-D points' convex hull; twice their extent when they lie on a line
+    (the tape doubles back along it); 0 for fewer than three points."""
+    P = np.ascontiguousarray(points2d, dtype=np.float64)
+    if len(P) < 3:
         return 0.0
-    try:
-        hull = ConvexHull(points2d)
-    except QhullError:          # all points on a line: the tape doubles back along it
-        centred = points2d - points2d.mean(axis=0)
-        direction = np.linalg.svd(centred, full_matrices=False)[2][0]
-        return 2.0 * float(np.ptp(centred @ direction))
-    return float(hull.area)       # in 2-D, qhull's "area" is the perimeter
+    hull = hull_2d(P)
+    return float(_closed_length(P[hull]))
+
+
+def hull_2d(points2d) -> np.ndarray:
+    """Indices of the 2-D points' convex hull, counter-clockwise, without collinear points
+    (Andrew's monotone chain; two indices when all lie on a line).
+
+    Written out, compiled, rather than :class:`scipy.spatial.ConvexHull`: the slider's readout
+    takes a dozen hulls of a few hundred points a step, and qhull's set-up per call is most
+    of each (the tests compare the two).
+    """
+    P = np.ascontiguousarray(points2d, dtype=np.float64)
+    if len(P) == 0:
+        return np.zeros(0, np.int64)
+    return _monotone_chain(P)
+
+
+@njit(cache=True, nogil=True)
+def _monotone_chain(P):  # pragma: no cover - compiled
+    by_y = np.argsort(P[:, 1], kind="mergesort")
+    order = by_y[np.argsort(P[by_y, 0], kind="mergesort")]      # by x, then y
+    n = len(order)
+    if n < 3:
+        return order.copy()
+    chain = np.empty(2 * n, np.int64)
+    k = 0
+    for sweep in range(2):
+        start = k
+        for r in range(n):
+            i = order[r] if sweep == 0 else order[n - 1 - r]
+            while k >= start + 2:
+                a, b = chain[k - 2], chain[k - 1]
+                cross = ((P[b, 0] - P[a, 0]) * (P[i, 1] - P[a, 1])
+                         - (P[b, 1] - P[a, 1]) * (P[i, 0] - P[a, 0]))
+                if cross > 0.0:
+                    break
+                k -= 1
+            chain[k] = i
+            k += 1
+        k -= 1                                  # the last point of each half starts the other
+    if k < 2:                                   # every point the same
+        return chain[:1].copy()
+    return chain[:k].copy()
+
+
+@njit(cache=True, nogil=True)
+def _closed_length(Q):  # pragma: no cover - compiled
+    total = 0.0
+    n = len(Q)
+    for i in range(n):
+        j = (i + 1) % n
+        total += np.sqrt((Q[j, 0] - Q[i, 0]) ** 2 + (Q[j, 1] - Q[i, 1]) ** 2)
+    return total
+
+
+def hull_contains(polygon, points, tol=1e-9) -> np.ndarray:
+    """Which 2-D ``points`` lie inside (or within ``tol`` of) a counter-clockwise convex
+    ``polygon`` (:func:`hull_2d`'s vertices, in order); none when it has under three."""
+    Q = np.asarray(polygon, dtype=np.float64)
+    q = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(Q) < 3:
+        return np.zeros(len(q), bool)
+    edge = np.roll(Q, -1, axis=0) - Q
+    rel = q[:, None, :] - Q[None]
+    cross = edge[None, :, 0] * rel[..., 1] - edge[None, :, 1] * rel[..., 0]
+    return (cross >= -tol * np.linalg.norm(edge, axis=1)).all(axis=1)
 
 
 def convex_girth(section, normal) -> float:
@@ -312,18 +446,24 @@ SOLE_RADIUS = 0.015
 SOLE_CENTRES = 100
 
 
-def _floor_offset(P, n, candidates):
+def _floor_offset(P, n, candidates, smooth_from=None):
     """The lowest point of the soles along ``n``, denoised: over the :data:`SOLE_CENTRES`
     lowest sole points, the height of a local quadric through each one's neighbours within
-    :data:`SOLE_RADIUS` (moving least squares), and of those the :data:`SOLE_RANK`-th lowest. A minimum over noisy points would sit 2–3 standard deviations of
-    the noise too low. Returns the offset (``n · x`` on the floor)."""
+    :data:`SOLE_RADIUS` (moving least squares), and of those the :data:`SOLE_RANK`-th lowest.
+    A minimum over noisy points would sit 2–3 standard deviations of the noise too low.
+    Points from index ``smooth_from`` on are a fitted body's over the scan's holes (a cropped
+    sole): noise-free, so their lowest counts as it is — the rank would lift the floor by the
+    spacing of the body's vertices. Returns the offset (``n · x`` on the floor)."""
     t = P[candidates] @ n
     lo = t.min()
     centers = np.argpartition(t, min(SOLE_CENTRES, len(t)) - 1)[:SOLE_CENTRES]
     support = np.flatnonzero(t < lo + 0.012)
     xy = P[candidates] @ plane_basis(n).T
     heights = _local_fits(xy, t, centers, support, SOLE_RADIUS)
-    return _lowest(heights[np.isfinite(heights)], lo)
+    offset = _lowest(heights[np.isfinite(heights)], lo)
+    if smooth_from is not None and (np.asarray(candidates) >= smooth_from).any():
+        offset = min(offset, float(t[np.asarray(candidates) >= smooth_from].min()))
+    return offset
 
 
 #: the floor is the this-th lowest of the soles' denoised heights (not the lowest: each is an
@@ -352,7 +492,7 @@ def _lean(P, n) -> float:
     return _angle(axis / np.linalg.norm(axis), n)
 
 
-def floor_plane(points, *, up=(0.0, 1.0, 0.0), normals=None, max_tilt=MAX_TILT_DEG):
+def floor_plane(points, *, up=(0.0, 1.0, 0.0), normals=None, max_tilt=MAX_TILT_DEG, smooth_from=None):
     """The plane a standing body's soles rest on, found from its surface.
 
     Parameters
@@ -363,6 +503,9 @@ def floor_plane(points, *, up=(0.0, 1.0, 0.0), normals=None, max_tilt=MAX_TILT_D
         Which way is up as the scan says; the floor may lean up to ``max_tilt`` degrees from it.
     normals : (n, 3) float array, optional
         Outward unit normals: only downward-facing points then count as soles.
+    smooth_from : int, optional
+        The points from this index on are a fitted body's, closing the scan's holes: free of
+        scanner noise, so the lowest of them is taken as it is (see :func:`_floor_offset`).
 
     Returns
     -------
@@ -382,7 +525,8 @@ def floor_plane(points, *, up=(0.0, 1.0, 0.0), normals=None, max_tilt=MAX_TILT_D
     :data:`CONTACT_BAND` of is where the soles rest flat. A scan's up axis is what the scanner
     measured as vertical, so the floor takes that facet's tilt only when the soles rest on it
     at least twice as fully as on a level floor and it agrees better than ``up`` with the
-    body's own axis (the body stands straighter on it: :func:`_lean`): a scan tilted as a
+    body's own axis (the body stands straighter on it, by :data:`LEAN_MARGIN_DEG` and a
+    quarter of the tilt: :func:`_lean`): a scan tilted as a
     whole leans both ways at once, whereas a foot lifted or pitched by a bent knee tilts its
     sole but not the body. The height is then the soles' lowest point
     along that normal, denoised by local quadric fits (:func:`_floor_offset`), so 1 mm of
@@ -424,9 +568,10 @@ def floor_plane(points, *, up=(0.0, 1.0, 0.0), normals=None, max_tilt=MAX_TILT_D
             tilt = _angle(facet, u)
             hu = Ps @ u
             level = int((hu < hu.min() + CONTACT_BAND).sum())        # soles resting on a level floor
-            if tilt > 0.2 and best_score >= 2 * level and _lean(P, facet) + 0.25 * tilt < _lean(P, u):
+            if (tilt > 0.2 and best_score >= 2 * level
+                    and _lean(P, facet) + 0.25 * tilt + LEAN_MARGIN_DEG < _lean(P, u)):
                 n, leaning = facet, True
-    offset = _floor_offset(P, n, soles)
+    offset = _floor_offset(P, n, soles, smooth_from)
     tilt = float(np.degrees(np.arccos(np.clip(n @ u, -1.0, 1.0))))
     return n, offset, {"tilt_deg": tilt, "leaning": leaning, "candidates": soles}
 

@@ -9,12 +9,11 @@ reading — what the reshaping sliders and solver call.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
 
 from .._checks import as_faces, as_points, as_positive
 from ..errors import BadInputError
 from .girths import (SOLE_CENTRES, _hull_perimeter, _lowest, _section, _volume, boundary_edges,
-                     crown_height, floor_plane, plane_basis, section_loops)
+                     crown_height, floor_plane, hull_2d, hull_contains, plane_basis, section_loops)
 from .landmarks import PARTS, Landmarks, template_face_parts, template_landmarks
 from .closing import closing_faces, closing_stitch
 from .measurements import (BAND, CROTCH_RADIUS, DEFAULT_DENSITY, ISO_MEASUREMENTS, NECK_LEVEL,
@@ -122,7 +121,8 @@ class BodyMeasurer:
         else:
             merged_normals = normals
         P = self._merged(V, B)
-        n, offset, info = floor_plane(P, up=self.up, normals=merged_normals)
+        smooth_from = len(V) if len(P) > len(V) else None         # the closing body's points
+        n, offset, info = floor_plane(P, up=self.up, normals=merged_normals, smooth_from=smooth_from)
         self.normal, self._normals = n, merged_normals
         self.floor_info = {k: v for k, v in info.items() if k != "candidates"}
         t = P @ n - offset
@@ -136,6 +136,7 @@ class BodyMeasurer:
         centre[np.argsort(ts)[:4 * SOLE_CENTRES]] = True
         self._sole_centres = centre
         self._sole_pairs = self._pairs(P, self._soles, centre)
+        self._soles_smooth = np.flatnonzero(self._soles >= len(V)) if smooth_from else np.zeros(0, np.int64)
         self._crown = np.flatnonzero(t > t.max() - 0.05)
         L = self.landmarks.positions(V)
         self._planes = {}
@@ -219,12 +220,7 @@ class BodyMeasurer:
                 P2 = ends[label == k].reshape(-1, 3) @ basis.T
                 if len(P2) < 3:
                     continue
-                try:
-                    hull = ConvexHull(P2)
-                except QhullError:
-                    continue
-                q = np.asarray(probes) @ basis.T
-                inside[k] = ((q @ hull.equations[:, :2].T + hull.equations[:, 2]) <= 1e-9).all(axis=1).any()
+                inside[k] = hull_contains(P2[hull_2d(P2)], np.asarray(probes) @ basis.T).any()
             if inside.any():
                 keep = inside[label]
                 ends, keys = ends[keep], keys[keep]
@@ -290,7 +286,10 @@ class BodyMeasurer:
         if not ok.any():
             return float(lo)
         coef = np.linalg.solve(AtA[ok] + 1e-12 * np.eye(6), Ath[ok][..., None])[..., 0]
-        return _lowest(coef[:, 0], lo)
+        offset = _lowest(coef[:, 0], lo)
+        if len(self._soles_smooth):                     # the closing body's, as floor_plane takes them
+            offset = min(offset, float(t[self._soles_smooth].min()))
+        return offset
 
     def measure(self, vertices, closing_vertices=None, *, exact: bool = False) -> Measurements:
         """The measurements (:attr:`names`) of a moved copy of the set-up mesh.

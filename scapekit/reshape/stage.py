@@ -9,7 +9,8 @@ landmarks and body parts carried onto the scan, the measurement directions); aft
 * :meth:`Reshaper.reshape` solves for β* so the *scan* measures what was asked — changes or
   absolute targets in real units (cm, kg, kg/m²; a change may be a percentage) — by the
   measurement definitions of :mod:`scapekit.reshape.measurements`, re-reading the reshaped scan
-  every iteration.
+  every iteration — with the fast reading (the set-up's floor, crown and bands), re-aimed by its
+  difference from the reading from scratch until that one meets the goal (defect correction).
 
 What is held. Named measurements reach their goal; the lengths (stature, inseam, arm length,
 shoulder breadth) that are not named are held; the girths that are not named are held too,
@@ -48,6 +49,10 @@ __all__ = ["PosedBody", "Reshaper", "Reshape", "reshape_scan", "RANGE_MARGIN", "
 RANGE_MARGIN = 0.1
 #: the solve stops when every constrained measurement is within this of its goal, per unit.
 TOLERANCE = {"cm": 0.02, "kg": 0.02, "kg/m²": 0.005}
+#: rounds of the defect correction: the fast reading re-aimed by its difference from the
+#: reading from scratch, until that reading is within EXACT_SLACK x TOLERANCE of every goal.
+EXACT_ROUNDS = 3
+EXACT_SLACK = 5.0
 _PERCENT = re.compile(r"\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+))\s*%\s*")
 
 
@@ -101,9 +106,10 @@ class Reshape(Stage, stage="reshape", schema=SCHEMA_VERSION):
     joints : (n_joints, 3) float array
         The skeleton re-placed by the rig's eq. 6 coordinates.
     before, requested, achieved : dict of str -> float
-        The scan's measurements before, the goal of each named or held one, and the result's as
-        the solver read them (units: :func:`~scapekit.reshape.unit_of`). An independent reading
-        of the written file is :meth:`Reshaper.measure_file`'s.
+        The scan's measurements before, the goal of each named or held one, and the result's
+        read from scratch (floor, crown and sections found afresh on its vertices, as
+        :meth:`Reshaper.measure_file` reads the written file; units:
+        :func:`~scapekit.reshape.unit_of`).
     named, held : tuple of str
         What was asked for, and what was held at its value.
     attributes : str
@@ -429,6 +435,30 @@ class Reshaper:
         return X, joints
 
     # ---------------------------------------------------------------- exact path
+    def _solve(self, u, J, rows, dirs, aim, scale, history, max_iterations):
+        """Broyden's quasi-Newton solve of the fast reading for ``aim`` from ``u``, backtracking
+        when the residual grows: (u, J) at the end (J updated along every step taken)."""
+        got = self._read(u)[rows]
+        for _ in range(max_iterations):
+            r = aim - got
+            history.append(float(np.max(np.abs(r) / scale)))
+            if history[-1] <= 1.0:
+                break
+            step = np.linalg.solve(J, r)
+            for _ in range(6):                           # backtrack when the residual grows
+                trial = u.copy()
+                trial[dirs] += step
+                trial_got = self._read(trial)[rows]
+                if np.linalg.norm((aim - trial_got) / scale) < np.linalg.norm(r / scale):
+                    break
+                step = step / 2
+            else:
+                break
+            dy = trial_got - got
+            J = J + np.outer(dy - J @ step, step) / (step @ step)
+            u, got = trial, trial_got
+        return u, J
+
     def reshape(self, deltas=None, targets=None, *, correlated=False, max_iterations=12) -> Reshape:
         """β* so that the reshaped scan measures what was asked, by the full solve.
 
@@ -453,37 +483,33 @@ class Reshaper:
         dirs = [self.controls.index(k) for k in cons]
         target = np.array([goal[k] for k in cons])
         scale = np.array([TOLERANCE[unit_of(k)] for k in cons])
-        history = []
+        history, rounds = [], []
         u = np.zeros(len(self.controls))
-        got = self.before[rows]
+        measured = None
         if cons:
             J = self.calibration[np.ix_(rows, dirs)].copy()
-            for _ in range(max_iterations):
-                r = target - got
-                history.append(float(np.max(np.abs(r) / scale)))
-                if history[-1] <= 1.0:
+            aim = target.copy()
+            for _ in range(1 + EXACT_ROUNDS):
+                u, J = self._solve(u, J, rows, dirs, aim, scale, history, max_iterations)
+                # The fast reading re-reads the set-up's floor, crown and bands; the file is read
+                # from scratch. Where the two differ, aim the fast reading off by the difference
+                # (a defect correction) until the reading from scratch meets the goal.
+                X, B = self._at(u)
+                measured = self.measurer.measure(X, B, exact=True)
+                exact = np.array([measured[k] for k in cons])
+                rounds.append(float(np.max(np.abs(exact - target) / scale)))
+                if rounds[-1] <= EXACT_SLACK:
                     break
-                step = np.linalg.solve(J, r)
-                for _ in range(6):                       # backtrack when the residual grows
-                    trial = u.copy()
-                    trial[dirs] += step
-                    trial_got = self._read(trial)[rows]
-                    if np.linalg.norm((target - trial_got) / scale) < np.linalg.norm(r / scale):
-                        break
-                    step = step / 2
-                else:
-                    break
-                # Broyden's update of the Jacobian along the step taken
-                dy = trial_got - got
-                J += np.outer(dy - J @ step, step) / (step @ step)
-                u, got = trial, trial_got
+                aim = aim - (exact - target)
         betas = self.fit.betas + self.directions @ u
         X = self.transfer.apply(self.body(betas)[0])     # the full solve of the chosen β
         B = (self._closing0.ravel() + u @ self._closing_basis).reshape(-1, 3)
-        measured = self.measurer.measure(X, B)
+        if measured is None:
+            measured = self.measurer.measure(X, B, exact=True)
         joints = self.rig.joints_for(X) if self.rig is not None else None
         achieved = {k: float(measured[k]) for k in self.names}
-        report = {"iterations": len(history), "residual": history, "seconds": time.perf_counter() - tic,
+        report = {"iterations": len(history), "residual": history, "exact_rounds": rounds,
+                  "seconds": time.perf_counter() - tic,
                   "correlated": bool(correlated), "direction_coefficients": u.tolist(),
                   "notes": list(measured.notes)}
         misses = [f"{k} by {achieved[k] - goal[k]:+.2f} {unit_of(k)}" for k in cons
