@@ -159,8 +159,9 @@ def test_changes_are_met_and_the_rest_held(reshaper, parts, tmp_path, change):
     r = reshaper.reshape(change)
     got = _written(reshaper, parts, r, tmp_path)
     for name, goal in r.requested.items():
-        tolerance = {"kg": 0.5, "kg/m²": 0.2}.get(unit_of(name), 0.5)
+        tolerance = {"kg": 0.15, "kg/m²": 0.05}.get(unit_of(name), 0.15)     # the solve's 0.1, and float32
         assert got[name] == pytest.approx(goal, abs=tolerance), name
+        assert r.achieved[name] == pytest.approx(got[name], abs=0.02), name  # achieved is the file's reading
     if "mass" in change or "bmi" in change:          # weight goes on as the database puts it on
         assert "waist_girth" not in r.held
     else:
@@ -239,6 +240,21 @@ def test_the_range_check_adds_the_change_to_the_scan(setup):
     assert 100 * np.ptp(model.body(fit.betas)[:, 1]) + change < high      # what the old check added it to
     with pytest.raises(BadInputError, match="outside what the database spans"):
         r.reshape({"stature": change})
+
+
+def test_a_scan_far_from_human_size_is_noted(setup, reshaper):
+    """A scan at 0.6 of its size (a 1 m "man", as a mesh in the wrong units reads): its own
+    measurements are far outside the database's, and the set-up says so, naming them."""
+    model, fit = setup.model, setup.fit
+    small = _fit_of(model, fit.betas, fit.pose, scale=0.6)
+    scan = SimpleNamespace(vertices=0.6 * setup.scan.vertices, faces=setup.scan.faces, path=None,
+                           frame=SimpleNamespace(translation=np.zeros(3)))
+    r = Reshaper(scan, small, model, setup.regression)
+    [note] = [n for n in r.notes if "far outside" in n]
+    assert "stature" in note and "--height" in note
+    with pytest.raises(BadInputError, match="outside what the database spans"):    # and its goals refused
+        r.reshape({"waist_girth": 1.0})
+    assert not any("far outside" in n for n in reshaper.notes)                # the scan at its size
 
 
 def test_mass_on_an_open_scan_without_a_passing_fit_is_refused(setup):

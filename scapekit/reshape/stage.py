@@ -47,6 +47,9 @@ __all__ = ["PosedBody", "Reshaper", "Reshape", "reshape_scan", "RANGE_MARGIN", "
 
 #: how far past the database's range (as a share of that range) a requested value may go.
 RANGE_MARGIN = 0.1
+#: a scan's own measurement this far past the database's range (share of the range) is noted
+#: as implausible (:meth:`Reshaper._implausible`).
+IMPLAUSIBLE_MARGIN = 0.25
 #: the solve stops when every constrained measurement is within this of its goal, per unit.
 TOLERANCE = {"cm": 0.02, "kg": 0.02, "kg/m²": 0.005}
 #: rounds of the defect correction: the fast reading re-aimed by its difference from the
@@ -206,6 +209,7 @@ class Reshaper:
         self.names = tuple(measured)                                     # what this scan has
         self.before = np.array([measured[k] for k in self.names])
         self._scale = self.density / float(regression.info.get("density", DEFAULT_DENSITY))
+        self.notes += self._implausible()
 
         # The directions: one per controllable measurement (bmi is mass's), β per unit.
         if attributes == "paper":
@@ -316,10 +320,29 @@ class Reshaper:
             out[name] = (v, percent)
         return out
 
-    def _check_range(self, name, value):
+    def _implausible(self) -> list:
+        """Notes for the scan's own measurements that lie far (:data:`IMPLAUSIBLE_MARGIN` of the
+        span) outside what the database spans: misplaced landmarks, or not a body of human size."""
+        far = []
+        for name, value in zip(self.names, self.before):
+            low, high = self._span(name)
+            margin = IMPLAUSIBLE_MARGIN * (high - low)
+            if not low - margin <= value <= high + margin:
+                u = unit_of(name)
+                far.append(f"{name} {value:.1f} {u} (the database {low:.1f}–{high:.1f})")
+        if not far:
+            return []
+        return [f"{', '.join(far)}: far outside what the database spans — the scan's landmarks may be misplaced "
+                "(a poor fit), or it is not of human size (give --height or --units); its reshapes are unreliable"]
+
+    def _span(self, name):
         low, high = self.regression.span(name, self.attributes)
         if unit_of(name) in ("kg", "kg/m²"):
             low, high = low * self._scale, high * self._scale
+        return low, high
+
+    def _check_range(self, name, value):
+        low, high = self._span(name)
         span = high - low
         lo, hi = low - RANGE_MARGIN * span, high + RANGE_MARGIN * span
         if not lo <= value <= hi:
@@ -511,7 +534,7 @@ class Reshaper:
         report = {"iterations": len(history), "residual": history, "exact_rounds": rounds,
                   "seconds": time.perf_counter() - tic,
                   "correlated": bool(correlated), "direction_coefficients": u.tolist(),
-                  "notes": list(measured.notes)}
+                  "notes": list(dict.fromkeys([*self.notes, *measured.notes]))}
         misses = [f"{k} by {achieved[k] - goal[k]:+.2f} {unit_of(k)}" for k in cons
                   if abs(achieved[k] - goal[k]) > 25 * TOLERANCE[unit_of(k)]]
         if misses:
