@@ -93,10 +93,12 @@ def _refusal(model, path):
 
 
 def test_a_person_sitting_on_a_chair_is_refused(model, sitting):
-    # Refused in one line that asks for a standing person; which part is the chair is not
-    # found yet (the seated legs are named "beside the body"): issue 14, left open.
+    """Refused in one line that names the seat (its height) and asks for a standing person;
+    the chair and the bent legs are not also called "beside the body"."""
+    assert load_scan(sitting, units="m", up="y").support is None            # a seat is not a plinth
     fit, message = _refusal(model, sitting)
-    assert "standing" in message
+    assert "a chair or a seat" in message and "scan the person standing" in message
+    assert "beside the body" not in message
 
 
 def test_a_person_holding_a_large_object_is_refused_saying_so(model, holding):

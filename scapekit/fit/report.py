@@ -11,7 +11,7 @@ from ..geometry import vertex_normals
 from .labels import scan_graph
 from .stage import CLOTH_MAX
 
-__all__ = ["fit_stats", "unexplained_parts"]
+__all__ = ["fit_stats", "level_surface", "unexplained_parts"]
 
 
 def unexplained_parts(points, faces, explained, joints, bone_names, *, min_share=0.03):
@@ -21,6 +21,8 @@ def unexplained_parts(points, faces, explained, joints, bone_names, *, min_share
     connected pieces of the scan; each piece of at least ``min_share`` of the scan is named by
     where it lies against the fitted skeleton: at the hands (an object held), under the hips
     and around the thighs (a chair, a seat), beside the body (another person, or an object).
+    A flat, level surface at a seat's height among them (:func:`level_surface`) is said first
+    — a person sitting — and the other pieces then (the chair, the bent legs) are not.
     """
     from scipy.sparse.csgraph import connected_components
 
@@ -37,7 +39,11 @@ def unexplained_parts(points, faces, explained, joints, bone_names, *, min_share
     hands, hips, knees = at("hand_l", "hand_r"), at("thigh_l", "thigh_r"), at("calf_l", "calf_r")
     pelvis = at("pelvis")
     height = float(np.ptp(points[:, 1]))
+    seat = level_surface(points, faces, far)
     out = []
+    if seat is not None:
+        out.append(f"a flat, level surface {100 * seat[0]:.0f} cm above the floor ({1e4 * seat[1]:.0f} cm², a chair "
+                   "or a seat?) with the body on it: scan the person standing, with nothing under or against them")
     for c in np.argsort(-sizes):
         if sizes[c] < min_share * n:
             break
@@ -48,6 +54,8 @@ def unexplained_parts(points, faces, explained, joints, bone_names, *, min_share
         near_hand = len(hands) and np.min(np.linalg.norm(piece[:, None] - hands[None], axis=2)) < 0.12
         horizontal = np.linalg.norm((centre - pelvis[0])[[0, 2]]) if len(pelvis) else 0.0
         low = len(hips) and centre[1] < hips[:, 1].mean() + 0.05 and (len(knees) == 0 or centre[1] > 0.1 * height)
+        if seat is not None and not near_hand:
+            continue                                   # the chair, or the legs bent on it
         if near_hand and centre[1] > (knees[:, 1].mean() if len(knees) else 0.0):
             out.append(f"a large object at the hands, {100 * span:.0f} cm across, {share}: scan the person "
                        "without it")
@@ -60,6 +68,41 @@ def unexplained_parts(points, faces, explained, joints, bone_names, *, min_share
         else:
             out.append(f"a part the body does not explain around the {_region(centre, joints, names)}, {share}")
     return out
+
+
+#: a seat: a level (normal within 10° of up), flat (within 1 cm of one height) surface of at
+#: least this area (m²) among the unexplained parts, ...
+SEAT_AREA = 0.02
+#: ... between these heights above the floor (m): stools and chairs, not a plinth or a table.
+SEAT_HEIGHTS = (0.25, 0.8)
+
+
+def level_surface(points, faces, mask):
+    """(height above the floor m, area m²) of the largest flat, level, upward-facing surface
+    among the faces whose vertices are all in ``mask`` — a chair's seat, which a body has no
+    such patch of — at a seat's height (:data:`SEAT_HEIGHTS`), or None."""
+    if faces is None or len(faces) == 0:
+        return None
+    F = np.asarray(faces)
+    F = F[np.asarray(mask)[F].all(axis=1)]
+    if len(F) == 0:
+        return None
+    T = np.asarray(points, dtype=np.float64)[F]
+    cross = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    up = cross[:, 1] > np.cos(np.radians(10.0)) * 2 * area
+    h = T[:, :, 1].mean(axis=1) - float(np.min(points[:, 1]))
+    keep = up & (h > SEAT_HEIGHTS[0]) & (h < SEAT_HEIGHTS[1])
+    if area[keep].sum() < SEAT_AREA:
+        return None
+    bins = np.floor(h[keep] / 0.01).astype(np.int64)            # 1 cm slabs, and each with its neighbour
+    first = bins.min()
+    per = np.bincount(bins - first, weights=area[keep])
+    pair = per + np.r_[per[1:], 0.0]
+    k = int(np.argmax(pair))
+    if pair[k] < SEAT_AREA:
+        return None
+    return 0.01 * (first + k + 1), float(pair[k])
 
 
 def _region(point, joints, names):

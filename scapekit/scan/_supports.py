@@ -20,6 +20,9 @@ extent ``H`` along it, so the rule holds in any unit):
    feet's sides rise above it: both stay with the body.
 3. Support vertices: those whose every face is a support face (a vertex where feet join a
    plinth, shared by both, stays with the body); in a point cloud, points below the top.
+4. Not a support: a piece of those faces holding none of the top's, joined to the body and
+   reaching 10 % of ``H`` below the top is the body reaching past it — legs hanging in front
+   of a seat. Nothing is removed then; the fit names the seat.
 
 A floor wider than the person is tall makes a horizontal axis the scan's longest, which
 fools the up-axis cue (:mod:`._frame`), so :func:`floor_up` looks first for a sheet: flat faces
@@ -45,6 +48,7 @@ _FLAT_TOP = np.cos(np.radians(20.0))  # faces of the top once found
 _ABOVE = 0.006  # a support face has no corner higher than this above the top
 _THIN = 0.01  # thinner than this: a floor
 _ROUND = 0.86  # convex hull / bounding box below this: a round footprint
+_HANGING = 0.10  # a body piece reaching this far below the top (fraction of the extent): a seat
 
 
 def find_support(points: np.ndarray, faces: np.ndarray, outward: float = 1.0):
@@ -95,6 +99,10 @@ def find_support(points: np.ndarray, faces: np.ndarray, outward: float = 1.0):
     support_face[low_faces] = above & ((level & (up > _FLAT_TOP)) | below)
     if not support_face.any():
         return None
+    top_face = np.zeros(len(faces), dtype=bool)
+    top_face[low_faces] = level & (up > _FLAT_TOP)
+    if _hangs_below(points, faces, support_face, top_face, top, extent):
+        return None
     body_uses = np.bincount(faces[~support_face].ravel(), minlength=len(points))
     support_uses = np.bincount(faces[support_face].ravel(), minlength=len(points))
     support_vertex = (support_uses > 0) & (body_uses == 0)
@@ -102,6 +110,32 @@ def find_support(points: np.ndarray, faces: np.ndarray, outward: float = 1.0):
         return None
     return {"vertices": support_vertex, "faces": support_face, "top": top,
             "kind": _kind(points[support_vertex], top, extent)}
+
+
+def _hangs_below(points, faces, support_face, top_face, top, extent) -> bool:
+    """Whether the body reaches down past the top: a piece of the would-be support faces with
+    none of the top's faces, joined to the body, reaching :data:`_HANGING` of the extent below
+    the top — legs hanging in front of a seat. A person stands *on* a floor, disc or plinth; a
+    seat with a body round it is left in (the fit names it: :func:`scapekit.fit.report.
+    level_surface`)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    idx = np.flatnonzero(support_face)
+    F = faces[idx]
+    n = len(points)
+    rows = np.repeat(np.arange(len(idx)), 3)
+    incidence = coo_matrix((np.ones(rows.size), (rows, F.ravel())), shape=(len(idx), n)).tocsr()
+    _, comp = connected_components(incidence @ incidence.T, directed=False)
+    body_vertex = np.bincount(faces[~support_face].ravel(), minlength=n) > 0
+    lowest = points[F, 1].min(axis=1)
+    for c in np.unique(comp):
+        mine = comp == c
+        if top_face[idx[mine]].any() or not body_vertex[F[mine]].any():
+            continue
+        if lowest[mine].min() < top - _HANGING * extent:
+            return True
+    return False
 
 
 def _winding(points, faces, y, above, fallback):
