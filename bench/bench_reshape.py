@@ -2,6 +2,7 @@
 
     python bench/make_scans.py && python bench/fetch_real.py   # once
     python bench/bench_reshape.py [--only rest-clean mild-1 ...] [--grid-timing]
+    python bench/bench_reshape.py --report bench/results/reshape.json   # a saved run's tables again
 
 Per scan: fit, rig, set up a Reshaper (ISO measurements; correspondence + factorisation timed),
 then — every "achieved" value measured **on the written GLB read back**, by the definitions
@@ -184,7 +185,12 @@ def main(argv=None) -> int:
     parser.add_argument("--only", nargs="*")
     parser.add_argument("--grid-timing", action="store_true", help="also time a 30-variant BMI grid")
     parser.add_argument("--json", type=Path, default=HERE / "results" / "reshape.json")
+    parser.add_argument("--report", type=Path, metavar="JSON", help="print the tables of a saved run (its --json) and stop")
     args = parser.parse_args(argv)
+    if args.report:
+        saved = json.loads(args.report.read_text())
+        print_report(saved["rows"], saved["grid"])
+        return 0
     inputs = Inputs(args.only)
     synthetic = [(c["name"], args.scans / c["file"], {}, c) for c in inputs.synthetic(args.scans)]
     real = [(n, p, o, None) for n, p, o in inputs.real(args.real)]
@@ -225,6 +231,12 @@ def main(argv=None) -> int:
 
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps({"rows": rows, "grid": grid}, indent=2, default=str))
+    print_report(rows, grid)
+    return inputs.exit_code(rows)
+
+
+def print_report(rows, grid) -> None:
+    """The tables and the overall lines of a run (``--report JSON`` prints a saved run's)."""
     ok = [r for r in rows if "error" not in r and "refused" not in r]
     labels = [label for label, _ in CHANGES]
     print("\nStature on the scan (floor to crown; the fit closes holes and cropped soles) vs the truth's "
@@ -262,25 +274,40 @@ def main(argv=None) -> int:
                   f"{max(c['held_kg'] for c in done):.2f} | {', '.join(refused) or '—'} |")
         else:
             print(f"| {label} | — | — | — | {', '.join(refused)} |")
-    standing = [abs(r["stature_error_cm"]) for r in ok if "stature_error_cm" in r]
-    scores = [c["score"] for r in ok for c in r["changes"].values() if "refused" not in c]
-    scores += [r["targets"]["score"] for r in ok if "refused" not in r["targets"]]
-    held_cm = [c["held_cm"] for r in ok for c in r["changes"].values() if "refused" not in c]
-    held_kg = [c["held_kg"] for r in ok for c in r["changes"].values() if "refused" not in c]
-    if scores:
-        print(f"\noverall: stature |error| max {max(standing, default=float('nan')):.2f} cm over {len(standing)} "
-              f"synthetic scans; {len(scores)} requests, worst share of tolerance {max(scores):.2f} (≤ 1 passes); "
-              f"held drift max {max(held_cm):.2f} cm / {max(held_kg):.2f} kg; "
-              f"slider median {np.median([r['slider_ms'] for r in ok]):.1f} ms wall, "
-              f"{np.median([r['slider_cpu_ms'] for r in ok]):.1f} ms CPU at load "
-              f"{np.median([r['load'] for r in ok]):.1f}; setup max {max(r['setup_s'] for r in ok):.1f} s")
+    synthetic = [r for r in ok if "stature_error_cm" in r]
+    for label, group in (("the synthetic bench (issue 15's targets)", synthetic),
+                         ("the real meshes", [r for r in ok if "stature_error_cm" not in r])):
+        _overall(label, group)
+    for r in ok:
+        if "stature_error_cm" not in r:
+            print(f"{r['case']}: fit {r['fit_mm']:.1f} mm, {'passed' if r['fit_passed'] else 'FAILED (reshaped forced)'}"
+                  + "".join(f"; {n}" for n in r["notes"]))
+    hundred = [r["slider_ms"] for r in synthetic if 90_000 <= r["verts"] <= 110_000]
+    if hundred:
+        print(f"slider on the {len(hundred)} scans of 90K–110K vertices: max {max(hundred):.1f} ms wall")
     if grid:
         print(f"30-variant BMI grid (GLB + 2 PNG + manifest): {grid['wall_s']:.1f} s wall at load "
               f"{grid['load_before']:.1f} → {grid['load_after']:.1f}; BMI error max {grid['max_bmi_error']:.3f}")
     for r in rows:
         if "refused" in r:
             print(f"{r['case']}: refused ({r['refused']})")
-    return inputs.exit_code(rows)
+
+
+def _overall(label, rows) -> None:
+    standing = [abs(r["stature_error_cm"]) for r in rows if "stature_error_cm" in r]
+    scores = [c["score"] for r in rows for c in r["changes"].values() if "refused" not in c]
+    scores += [r["targets"]["score"] for r in rows if "refused" not in r["targets"]]
+    held_cm = [c["held_cm"] for r in rows for c in r["changes"].values() if "refused" not in c]
+    held_kg = [c["held_kg"] for r in rows for c in r["changes"].values() if "refused" not in c]
+    if not scores:
+        return
+    stature = (f"stature |error| max {max(standing):.2f} cm over {len(standing)} scans with truth; "
+               if standing else "")
+    print(f"\noverall, {label}: {stature}{len(scores)} requests, worst share of tolerance {max(scores):.2f} "
+          f"(≤ 1 passes); held drift max {max(held_cm):.2f} cm / {max(held_kg):.2f} kg; "
+          f"slider median {np.median([r['slider_ms'] for r in rows]):.1f} ms wall, "
+          f"{np.median([r['slider_cpu_ms'] for r in rows]):.1f} ms CPU at load "
+          f"{np.median([r['load'] for r in rows]):.1f}; setup max {max(r['setup_s'] for r in rows):.1f} s")
 
 
 if __name__ == "__main__":
