@@ -262,21 +262,27 @@ def print_report(rows, grid) -> None:
             identity += f", uv {r['uv_max_diff']:.1e}"
         print(f"| {r['case']} | {r['verts']} | {r['fit_mm']:.2f} | {st} | {se} | {tcell} | {theld} | {ccell} | "
               f"{cheld} | {r['slider_ms']:.1f} ({r['slider_cpu_ms']:.1f}) | {identity} |")
-    print("\nPer change, worst share of tolerance over the cases (— refused on some case)")
-    print("| change | worst share | held cm max | held kg max | refused on |")
-    print("|---|---|---|---|---|")
+    synthetic = [r for r in ok if "stature_error_cm" in r]
+    real = [r for r in ok if "stature_error_cm" not in r]
+    print("\nPer change, worst share of tolerance and largest held drift over the synthetic scans; the real "
+          "meshes' worst share apart (— refused on some case)")
+    print("| change | worst share | held cm max | held kg max | refused on | real meshes: worst share (refused on) |")
+    print("|---|---|---|---|---|---|")
     for label in labels:
-        cells = [r["changes"][label] for r in ok]
+        cells = [r["changes"][label] for r in synthetic]
         done = [c for c in cells if "refused" not in c]
-        refused = [r["case"] for r, c in zip(ok, cells) if "refused" in c]
+        refused = ", ".join(r["case"] for r, c in zip(synthetic, cells) if "refused" in c) or "—"
+        real_cells = [r["changes"][label] for r in real]
+        real_done = [c["score"] for c in real_cells if "refused" not in c]
+        real_refused = ", ".join(r["case"] for r, c in zip(real, real_cells) if "refused" in c)
+        real_cell = (f"{max(real_done):.2f}" if real_done else "—") + (f" ({real_refused})" if real_refused else "")
         if done:
             print(f"| {label} | {max(c['score'] for c in done):.2f} | {max(c['held_cm'] for c in done):.2f} | "
-                  f"{max(c['held_kg'] for c in done):.2f} | {', '.join(refused) or '—'} |")
+                  f"{max(c['held_kg'] for c in done):.2f} | {refused} | {real_cell if real else '—'} |")
         else:
-            print(f"| {label} | — | — | — | {', '.join(refused)} |")
+            print(f"| {label} | — | — | — | {refused} | {real_cell if real else '—'} |")
     synthetic = [r for r in ok if "stature_error_cm" in r]
-    for label, group in (("the synthetic bench (issue 15's targets)", synthetic),
-                         ("the real meshes", [r for r in ok if "stature_error_cm" not in r])):
+    for label, group in (("the synthetic bench (issue 15's targets)", synthetic), ("the real meshes", real)):
         _overall(label, group)
     for r in ok:
         if "stature_error_cm" not in r:
