@@ -16,24 +16,28 @@
 # # 05 — Reshaping the scan itself
 #
 # Notebooks 02–04 fitted the morphable model to a scan and carried its rig onto the scan.
-# This lab follows §5.1 of Feng, Casas & Shapiro: change a person's *height, weight, chest,
-# hip, leg length or arm length* by a number of centimetres, and see the change on **their
-# own scan** — its vertices, triangles, UVs and texture kept — not on the model's mesh
-# (Fig. 5 and 7). By the end you should be able to say:
+# This lab follows §5.1 of Feng, Casas & Shapiro — change a person's body by measurements and
+# see the change on **their own scan**, its vertices, triangles, UVs and texture kept, not on
+# the model's mesh (Fig. 5 and 7) — in the units a tape, a scale or a study uses: stature,
+# mass and BMI, and ISO 8559-1 girths and lengths. By the end you should be able to say:
 #
-# - **Attributes are measured, in centimetres, on landmarks.** Each attribute is a distance
-#   between landmark points defined once on the template (top of the head, navel, nipples,
-#   hips, shoulder, joints) and carried to the scan through the fit.
-# - **Regression: f(γ) = β.** Over the database, a linear map from the six attributes γ to
-#   the shape coefficients β (Allen et al. 2003); a change Δγ becomes β* = β' + A Δγ.
+# - **Measurements are defined once and measured the same way on every mesh** (the scan, the
+#   fitted model, a reshaped avatar read back from its GLB): stature from the floor the soles
+#   stand on to the crown, girths as a tape reads them (the convex hull of a cross-section at a
+#   landmark plane), mass as enclosed volume × density. The landmarks are defined once on the
+#   template and carried to the scan through the fit (`docs/measurements.md`). The paper's six
+#   landmark distances stay available (`attributes="paper"`).
+# - **Regression: f(γ) = β.** Over the database, a linear map from the measurements γ to
+#   the shape coefficients β (Allen et al. 2003); a change Δγ becomes β* = β' + A Δγ, and the
+#   exact path re-measures the reshaped scan until it measures what was asked.
 # - **Deformation transfer** (Sumner & Popović 2004). M' = M(θ', β') and M* = M(θ', β*)
 #   differ by a deformation Q per triangle; each scan triangle takes the Q of its closest
 #   compatible triangle of M', and the scan's vertices are the Poisson (least-squares)
 #   solution that best matches those deformed triangles. Its matrix — the scan's cotangent
 #   Laplacian — is factorised once per scan.
 # - **Why the sliders are exact and fast.** With θ' fixed, M* is affine in β, and the
-#   transfer is linear in M*: the reshaped scan is an affine function of the six sliders,
-#   so a slider move is a sum of six precomputed scan-sized arrays, not a new solve.
+#   transfer is linear in M*: the reshaped scan is an affine function of the sliders, so a
+#   slider move is a sum of precomputed scan-sized arrays, not a new solve.
 
 # %%
 import os
