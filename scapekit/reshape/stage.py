@@ -56,6 +56,7 @@ TOLERANCE = {"cm": 0.02, "kg": 0.02, "kg/m²": 0.005}
 #: reading from scratch, until that reading is within EXACT_SLACK x TOLERANCE of every goal.
 EXACT_ROUNDS = 3
 EXACT_SLACK = 5.0
+_NO_MASS = "mass, bmi:"                        # how a note on a missing mass starts
 _PERCENT = re.compile(r"\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+))\s*%\s*")
 
 
@@ -203,8 +204,9 @@ class Reshaper:
                                      density=self.density, attributes=attributes)
         measured = self.measurer.measure(self.vertices0)
         self.notes = list(measured.notes)
-        if not self.measurer.closed and closing is None:
-            self.notes.append("mass, bmi: the scan has holes and its fit failed its quality check, so the "
+        if not self.measurer.closed and closing is None:   # the reason, in place of the measurer's note
+            self.notes = [n for n in self.notes if not n.startswith(_NO_MASS)]
+            self.notes.append(f"{_NO_MASS} the scan has holes and its fit failed its quality check, so the "
                               "fitted body cannot close them")
         self.names = tuple(measured)                                     # what this scan has
         self.before = np.array([measured[k] for k in self.names])
@@ -534,7 +536,8 @@ class Reshaper:
         report = {"iterations": len(history), "residual": history, "exact_rounds": rounds,
                   "seconds": time.perf_counter() - tic,
                   "correlated": bool(correlated), "direction_coefficients": u.tolist(),
-                  "notes": list(dict.fromkeys([*self.notes, *measured.notes]))}
+                  "notes": list(dict.fromkeys([*self.notes, *(n for n in measured.notes if not (
+                      n.startswith(_NO_MASS) and any(m.startswith(_NO_MASS) for m in self.notes)))]))}
         misses = [f"{k} by {achieved[k] - goal[k]:+.2f} {unit_of(k)}" for k in cons
                   if abs(achieved[k] - goal[k]) > 25 * TOLERANCE[unit_of(k)]]
         if misses:
