@@ -14,6 +14,7 @@ vertex set morph targets move).
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 from importlib import resources
@@ -163,8 +164,14 @@ class MorphTargets:
     """
 
     names: tuple[str, ...]
-    offsets: sp.csr_matrix
+    #: builds :attr:`offsets` on first use: 20 million entries, ~1 s, which a process that only
+    #: needs the template's rig or walk (``scapekit rig`` writing its walk cycle) never pays
+    build: Callable[[], sp.csr_matrix] = field(repr=False, compare=False)
     modifiers: tuple[dict, ...] = ()
+
+    @cached_property
+    def offsets(self) -> sp.csr_matrix:
+        return self.build()
 
     def index(self) -> dict[str, int]:
         return {n: i for i, n in enumerate(self.names)}
@@ -299,18 +306,19 @@ def load_template() -> Template:
     points = points + offset
     n_points = len(points)
 
-    pointer = arrays["target_pointer"]
-    steps = arrays["target_steps"].astype(np.float64) * (header["dm_step"] * DM)
-    vertex = arrays["target_vertex"].astype(np.int64)
-    rows = np.repeat(np.arange(len(pointer) - 1), np.diff(pointer))
-    rows3 = np.repeat(rows, 3)
-    cols3 = (3 * vertex[:, None] + np.arange(3)).ravel()
-    offsets = sp.csr_matrix(
-        (steps.ravel(), (rows3, cols3)), shape=(len(pointer) - 1, 3 * n_points)
-    )
+    pointer, step = arrays["target_pointer"], header["dm_step"] * DM
+
+    def offsets():
+        steps = arrays["target_steps"].astype(np.float64) * step
+        vertex = arrays["target_vertex"].astype(np.int64)
+        rows = np.repeat(np.arange(len(pointer) - 1), np.diff(pointer))
+        rows3 = np.repeat(rows, 3)
+        cols3 = (3 * vertex[:, None] + np.arange(3)).ravel()
+        return sp.csr_matrix((steps.ravel(), (rows3, cols3)), shape=(len(pointer) - 1, 3 * n_points))
+
     targets = MorphTargets(
         names=tuple(header["targets"]),
-        offsets=offsets,
+        build=offsets,
         modifiers=tuple(header["modifiers"]),
     )
 

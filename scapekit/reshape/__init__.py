@@ -9,34 +9,54 @@ database), :mod:`.transfer` (deformation transfer onto the scan), :mod:`.stage` 
 :class:`Reshaper` and its :class:`Reshape` value), :mod:`.stimuli` (batches of variants).
 """
 
-from .attributes import PAPER_ATTRIBUTES as PAPER_ATTRIBUTES
-from .attributes import attribute_jacobian as attribute_jacobian
-from .attributes import measure_attributes as measure_attributes
-from .landmarks import PARTS as PARTS
-from .landmarks import Landmarks as Landmarks
-from .landmarks import face_parts_on_scan as face_parts_on_scan
-from .landmarks import landmarks_on_scan as landmarks_on_scan
-from .landmarks import template_face_parts as template_face_parts
-from .landmarks import template_landmarks as template_landmarks
-from .measurements import DEFAULT_DENSITY as DEFAULT_DENSITY
-from .measurements import ISO_MEASUREMENTS as ISO_MEASUREMENTS
-from .measurements import MEASUREMENTS as MEASUREMENTS
-from .measurements import PAPER_MEASUREMENTS as PAPER_MEASUREMENTS
-from .measurer import BodyMeasurer as BodyMeasurer
-from .measurements import Measurements as Measurements
-from .measurements import measure as measure
-from .measurements import resolve_name as resolve_name
-from .measurements import unit_of as unit_of
-from .regression import AttributeRegression as AttributeRegression
-from .regression import build_regression as build_regression
-from .regression import load_or_build_regression as load_or_build_regression
-from .transfer import DeformationTransfer as DeformationTransfer
-from .transfer import triangle_correspondence as triangle_correspondence
-from .stage import PosedBody as PosedBody
-from .stage import Reshape as Reshape
-from .stage import Reshaper as Reshaper
-from .stage import reshape_scan as reshape_scan
+# The names are imported when first used (PEP 562), so `import scapekit.reshape` — and the CLI's
+# parser, which reads DEFAULT_DENSITY — does not load numba, the regression and the solver.
+from importlib import import_module as _import_module
 
+_EXPORTS = {
+    "PAPER_ATTRIBUTES": "attributes",
+    "attribute_jacobian": "attributes",
+    "measure_attributes": "attributes",
+    "PARTS": "landmarks",
+    "Landmarks": "landmarks",
+    "face_parts_on_scan": "landmarks",
+    "landmarks_on_scan": "landmarks",
+    "template_face_parts": "landmarks",
+    "template_landmarks": "landmarks",
+    "DEFAULT_DENSITY": "measurements",
+    "ISO_MEASUREMENTS": "measurements",
+    "MEASUREMENTS": "measurements",
+    "PAPER_MEASUREMENTS": "measurements",
+    "BodyMeasurer": "measurer",
+    "Measurements": "measurements",
+    "measure": "measurements",
+    "resolve_name": "measurements",
+    "unit_of": "measurements",
+    "AttributeRegression": "regression",
+    "build_regression": "regression",
+    "load_or_build_regression": "regression",
+    "DeformationTransfer": "transfer",
+    "triangle_correspondence": "transfer",
+    "PosedBody": "stage",
+    "Reshape": "stage",
+    "Reshaper": "stage",
+    "reshape_scan": "stage",
+}
 #: The measurements a reshape reports and takes by default (the ISO set), kept under the name
 #: the package used for the paper's six.
-ATTRIBUTES = ISO_MEASUREMENTS
+_ALIASES = {"ATTRIBUTES": ("measurements", "ISO_MEASUREMENTS")}
+
+__all__ = [*_EXPORTS, *_ALIASES]
+
+
+def __getattr__(name):
+    module, attribute = _ALIASES.get(name, (_EXPORTS.get(name), name))
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(_import_module(f".{module}", __name__), attribute)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted({*globals(), *__all__})
