@@ -146,5 +146,11 @@ def surface_centre(points, cell=0.02):
     template's crowd on the head and hands (a third of them are the head's), so plain vertex
     means differ by ~15 cm vertically on the same body.
     """
-    cells = np.unique(np.floor(np.asarray(points) / cell).astype(np.int64), axis=0)
-    return (cells.mean(axis=0) + 0.5) * cell
+    cells = np.floor(np.asarray(points) / cell).astype(np.int64)
+    low = cells.min(axis=0)
+    cells -= low
+    size = cells.max(axis=0) + 1
+    # one integer per cell (np.unique along axis 0 sorts rows as records: ~10x slower)
+    keys = np.unique((cells[:, 0] * size[1] + cells[:, 1]) * size[2] + cells[:, 2])
+    occupied = np.stack([keys // (size[1] * size[2]), (keys // size[2]) % size[1], keys % size[2]], axis=1)
+    return (occupied.mean(axis=0) + low + 0.5) * cell

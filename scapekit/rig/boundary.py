@@ -222,7 +222,10 @@ def _cloth_pinning(paired, face_index, bary, distance, scan_vertices, scan_norma
     point = np.full((len(scan_vertices), 3), np.nan)
     point[rows] = body_point
     f = np.asarray(faces)
-    edges = np.unique(np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    n = len(scan_vertices)
+    pairs = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1).astype(np.int64)
+    keys = np.unique(pairs[:, 0] * n + pairs[:, 1])                 # one integer per edge: fast
+    edges = np.stack([keys // n, keys % n], axis=1)
     both = ok[edges[:, 0]] & ok[edges[:, 1]]
     e = edges[both]
     span = np.linalg.norm(point[e[:, 0]] - point[e[:, 1]], axis=1)
