@@ -157,7 +157,8 @@ class MorphTargets:
     names : tuple of str, length n_targets
         Paths below ``targets/`` without the extension, e.g. ``"torso/torso-vshape-incr"``.
     offsets : (n_targets, 3 * n_points) sparse matrix
-        Row ``t`` holds target ``t``'s offsets, point-major (x0, y0, z0, x1, ...).
+        Row ``t`` holds target ``t``'s offsets, point-major (x0, y0, z0, x1, ...); built by
+        ``build`` when first read.
     modifiers : tuple of dict
         Pairs of opposite local targets (``name``, ``negative``, ``positive``), as MakeHuman's
         ``target.json`` groups them.
