@@ -48,6 +48,8 @@ HERE = Path(__file__).resolve().parent
 METHODS = ("harmonic", "barycentric", "boneheat")
 HINGES = ("lowerarm_l", "lowerarm_r", "calf_l", "calf_r")
 COLD_CASE = "dress-tpose"
+#: (head, head) pairs whose distance is a segment's length: upper arm, forearm, thigh, shank (left)
+SEGMENTS = (("upperarm_l", "lowerarm_l"), ("lowerarm_l", "hand_l"), ("thigh_l", "calf_l"), ("calf_l", "foot_l"))
 
 
 def main(argv=None) -> int:
@@ -142,6 +144,9 @@ def bench_case(case, folder, model, methods):
         "fit_s": fit_s, "rig_s": rig_s, "arms": fit.info.get("arms"),
         "joints_mm": float(err[scored].mean()), "fit_joints_mm": float(fit_err[scored].mean()),
         "hinges_mm": float(err[hinge].mean()), "hinges_max_mm": float(err[hinge].max()),
+        "elbows_mm": float(err[hinge[:2]].mean()), "knees_mm": float(err[hinge[2:]].mean()),
+        "segments_mm": {f"{a}-{b}": [_length(joints, names, a, b), _length(rig.joints, names, a, b)]
+                        for a, b in SEGMENTS},
         "fit_hinges_mm": float(fit_err[hinge].mean()),
         "body_mm": float(1000 * np.linalg.norm(fit.vertices - body, axis=1).mean()),
         "skin_fit_mm": float(1000 * fit.residuals[true_labels == SKIN].mean()) if (true_labels == SKIN).any() else None,
@@ -158,6 +163,10 @@ def bench_case(case, folder, model, methods):
         row["hair_found"] = float(np.mean(labels[true_labels == HAIR] == HAIR)) if (true_labels == HAIR).any() else None
         row["garment_found"] = float(np.mean(labels[true_labels == GARMENT] != SKIN)) if (true_labels == GARMENT).any() else None
     return row
+
+
+def _length(joints, names, a, b):
+    return float(1000 * np.linalg.norm(joints[names.index(a)] - joints[names.index(b)]))
 
 
 def cold_rig(folder):
@@ -210,8 +219,10 @@ def print_tables(rows, methods):
               f"(harmonic lower on {sum(d > 0 for d in diff)} of {len(diff)})")
     chars = [r for r in rows if r["character"]]
     for r in chars:
+        segments = "; ".join(f"{k} {t:.0f} mm (rig {g:.0f})" for k, (t, g) in r.get("segments_mm", {}).items())
         print(f"T-pose character {r['case']}: elbows and knees {r['hinges_mm']:.1f} mm mean, {r['hinges_max_mm']:.1f} mm "
-              f"worst (target 25 mm)")
+              f"worst (target 25 mm); elbows {r.get('elbows_mm', float('nan')):.1f}, knees "
+              f"{r.get('knees_mm', float('nan')):.1f} mm; lengths {segments}")
     wins = {m: [r["case"] for r in rows if r["winner"] == m] for m in methods}
     print("wins: " + "; ".join(f"{names[m]} {len(c)} ({', '.join(c)})" for m, c in wins.items() if c))
     ok = (mean("joints_mm") <= 12 and mean("harmonic_l1") <= 0.06 and not any(r["forced"] for r in rows)
