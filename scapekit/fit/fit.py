@@ -105,6 +105,22 @@ def _pairs_arrays(pairs: Pairs, dtype):
             jnp.asarray(pairs.normal, dtype), jnp.asarray(pairs.weight, dtype))
 
 
+#: starting poses whose overlap is within this share of the best one's are tried as well
+TIED_OVERLAP = 0.03
+#: a trial's distances are truncated at this (metres) when trials are ranked (:func:`_two_way`)
+TRIAL_CAP = 0.05
+
+
+def _two_way(fitter, v, cap=TRIAL_CAP):
+    """Mean two-way nearest-point distance (metres, each truncated at ``cap``) between posed
+    body vertices ``v`` and the scan, over the fixed samples of each: how a trial is ranked.
+    The pairs' own mean distance would favour a body that pairs with less of the scan (arms
+    down beside a T-pose's sleeves: its pairs are few, and near)."""
+    d_model = np.minimum(fitter.tree.query(v[fitter.model_sample], distance_upper_bound=cap)[0], cap)
+    d_scan = np.minimum(cKDTree(v).query(fitter.scan_sample, distance_upper_bound=cap)[0], cap)
+    return float(d_model.mean() + d_scan.mean())
+
+
 def _overlap(fitter, yaw, pose, cap=0.1):
     """How badly a start overlaps the scan: the mean body in ``pose``, turned by ``yaw``,
     scaled to the scan's height and centred on it by surface; the mean of the two-way
@@ -306,8 +322,8 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
 
 
 def _ranked_starts(fitter, model, yaws, options, history):
-    """``(yaw, pose name)`` starts to try: per facing the pose with the best overlap, and the
-    rest pose."""
+    """``(yaw, pose name)`` starts to try: per facing the pose with the best overlap, the next
+    one when its overlap is within :data:`TIED_OVERLAP` of it, and the rest pose."""
     extra = {k: v for k, v in fitter.pose_init.items() if k != "t-pose"}
     candidates = pose_candidates(model, pose_bones(list(model.bone_names)), fitter.pose_init.get("t-pose"),
                                  names=options.hypotheses, legs_apart=options.legs_apart)
@@ -318,6 +334,12 @@ def _ranked_starts(fitter, model, yaws, options, history):
         history.append({"stage": "starts", "yaw_deg": float(np.degrees(yaw)),
                         "overlap_mm": {n: 1000 * o for o, n in ranked}})
         starts.append((yaw, ranked[0][1]))
+        # a runner-up within TIED_OVERLAP of the best is tried too: on a body far from the
+        # mean (a stylised T-posed character in long sleeves: hands on hips 75.3 mm, T-pose
+        # 75.9 mm) the overlap of a mean body cannot tell them apart; the trials can
+        close = [n for o, n in ranked[1:] if o <= (1 + TIED_OVERLAP) * ranked[0][0] and n != "rest"]
+        if close:
+            starts.append((yaw, close[0]))
         # the template's own A-pose is always tried too: it is where most scans start from,
         # and the overlap of a mean body is a coarse cue on a body far from the mean
         if ranked[0][1] != "rest" and "rest" in candidates:
@@ -337,9 +359,10 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
             params = fitter.shape_round(params, pairs, prior_gain=100.0)
         params["pose_mean"] = jnp.zeros_like(params["pose"])
         score, share = _score(fitter.pairs(params))
+        two_way = _two_way(fitter, fitter.posed(params)[0])
         history.append({"stage": "hypothesis", "yaw_deg": float(np.degrees(yaw)), "arms": arms,
-                        "mean_pair_mm": score, "compatible": share})
-        trials.append((score / max(share, 1e-3), params, yaw, arms))
+                        "mean_pair_mm": score, "compatible": share, "two_way_mm": 1000 * two_way})
+        trials.append((two_way, params, yaw, arms))
         step(f"hypothesis yaw {np.degrees(yaw):6.1f}°, pose {arms:12s}: "
              f"{score:.1f} mm mean pair distance, {100 * share:.0f}% compatible")
     trials.sort(key=lambda t: t[0])
