@@ -88,26 +88,28 @@ def test_hair_is_pinned_to_the_head_only(legs_and_skirt):
     assert np.all(on_left[skirt, 0] > 0.99)
 
 
-def test_joints_under_clothing_come_from_the_skin_or_the_fit():
+def test_joints_under_clothing_come_from_the_body_under_it_or_the_fit():
     rng = np.random.default_rng(0)
     V = rng.normal(size=(200, 3))
     coords = rng.random((3, 200))
     coords /= coords.sum(axis=1, keepdims=True)
     labels = np.zeros(200, np.int8)
     labels[:100] = 1
+    body = V[:100] - 0.05 * rng.normal(size=(100, 3))      # the body point under each garment vertex
     coords[0, 100:] = 0.0  # joint 0 lies wholly under the garment
     coords[0] /= coords[0].sum()
     coords[1, :100] = 0.0  # joint 1 wholly on skin
     coords[1] /= coords[1].sum()
     offset = rng.normal(size=(3, 3))
     model_joints = rng.normal(size=(3, 3))
-    c, o = clothed_joint_coordinates(coords, offset, labels, model_joints)
+    c, o = clothed_joint_coordinates(coords, offset, labels, model_joints, V, body)
     joints = c @ V + o
     np.testing.assert_allclose(joints[0], model_joints[0])                 # from M'
     np.testing.assert_allclose(joints[1], coords[1] @ V + offset[1])       # eq. 6 as before
+    under = V.copy()
+    under[:100] = body                                                      # the scan with the cloth pushed back
     share = coords[2, 100:].sum()
-    skin_only = coords[2] * (labels == 0) / share
     alpha = np.clip((share - 0.3) / 0.4, 0, 1)
-    np.testing.assert_allclose(joints[2], alpha * (skin_only @ V + offset[2]) + (1 - alpha) * model_joints[2])
+    np.testing.assert_allclose(joints[2], alpha * (coords[2] @ under + offset[2]) + (1 - alpha) * model_joints[2])
     # still linear in the scan: a moved scan moves the joints by the same coordinates
     np.testing.assert_allclose(c @ (V + 1.0) + o, joints + c.sum(axis=1, keepdims=True))

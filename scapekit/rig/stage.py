@@ -80,8 +80,16 @@ def bone_tails(fit, model, joints, rotations=None, translations=None):
     return np.asarray(joints) + fit.scale * posed_tails @ fit.rotation.T + fit.translation - fit.joints
 
 
-def clothed_joint_coordinates(coords, offset, labels, model_joints, *, low=0.3, high=0.7):
-    """Eq. 6 coordinates carried onto the skin alone, and M''s joints where there is little.
+def clothed_joint_coordinates(coords, offset, labels, model_joints, scan_vertices, body_points, *,
+                              low=0.3, high=0.7):
+    """Eq. 6 on the body under the clothes, and M''s joints where the skin is little.
+
+    Garment and hair vertices enter eq. 6 at the body point under them (their closest point on
+    M', ``body_points``) rather than where the cloth is: eq. 6's coordinates stay the whole
+    scan's (an interpolation over a part of the surface, renormalised, is pulled towards that
+    part's centre), the difference going into the constant offset. A joint whose coordinates
+    still weigh little on the skin — wholly under a garment — takes M''s joint, blended by its
+    share.
 
     Parameters
     ----------
@@ -92,22 +100,26 @@ def clothed_joint_coordinates(coords, offset, labels, model_joints, *, low=0.3, 
         0 skin, 1 garment, 2 hair.
     model_joints : (n_joints, 3) float array
         M''s joints (``Fit.joints``).
+    scan_vertices : (n_scan_verts, 3) float array
+    body_points : (n_cloth, 3) float array
+        The closest point on M' of each garment or hair vertex (``labels > 0``), in order.
     low, high : float
         A joint whose coordinates weigh less than ``low`` on the skin takes M''s joint, more
-        than ``high`` the skin's eq. 6 joint, linearly in between.
+        than ``high`` the body-under-clothes eq. 6 joint, linearly in between.
 
     Returns
     -------
     coords, offset
         Still linear in the scan's vertices (``coords @ V + offset``), so reshaping re-places
-        the skeleton as before; the M' share is a constant in ``offset``.
+        the skeleton as before; the cloth's depth and the M' share are constants in ``offset``.
     """
-    skin = (np.asarray(labels) == 0).astype(coords.dtype)
-    share = coords @ skin                                    # (n_joints,)
+    labels = np.asarray(labels)
+    cloth = labels > 0
+    V = np.asarray(scan_vertices, dtype=np.float64)
+    offset = offset - coords[:, cloth] @ (V[cloth] - np.asarray(body_points, dtype=np.float64))
+    share = coords @ (labels == 0).astype(coords.dtype)                  # (n_joints,)
     alpha = np.clip((share - low) / (high - low), 0.0, 1.0)
-    on_skin = np.divide(coords * skin[None], share[:, None], out=np.zeros_like(coords),
-                        where=np.abs(share[:, None]) > 1e-9)
-    coords = alpha[:, None] * on_skin
+    coords = alpha[:, None] * coords
     offset = alpha[:, None] * offset + (1.0 - alpha[:, None]) * np.asarray(model_joints)
     return coords, offset
 
@@ -123,16 +135,17 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     A fit that failed its quality check raises :class:`~scapekit.errors.QualityError` under
     ``throw=True`` (the default); ``throw=False`` rigs it anyway (``--force``).
 
-    Under clothing (the fit's ``scan_labels`` mark garment or hair): eq. 6 is carried onto the
-    skin alone, since a garment's surface is not the body's (a skirt's would pull the knees
-    together); a joint whose coordinates lie mostly under clothing takes M''s own joint
-    instead, blended by its share on the skin (:func:`clothed_joint_coordinates`). The
+    Under clothing (the fit's ``scan_labels`` mark garment or hair): eq. 6 takes each garment
+    or hair vertex at the body point under it, since a garment's surface is not the body's (a
+    skirt's would pull the knees together); a joint whose coordinates lie mostly under
+    clothing takes M''s own joint instead, blended by its share on the skin
+    (:func:`clothed_joint_coordinates`). The
     harmonic weights pin garment and hair vertices only where the body is under them
     (:func:`scapekit.rig.harmonic_weights`' ``scan_labels``).
     """
     from .boneheat import bone_heat_weights
     from .harmonic import harmonic_weights
-    from .transfer import barycentric_weights, transfer_joint_coordinates
+    from .transfer import barycentric_weights, closest_triangle_barycentrics, transfer_joint_coordinates
 
     if throw:
         fit.raise_if_failed("the scan is not rigged")
@@ -148,7 +161,10 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     labels = getattr(fit, "scan_labels", None)
     labels = labels if labels is not None and len(labels) == len(V) and np.any(labels > 0) else None
     if labels is not None:
-        coords, offset = clothed_joint_coordinates(coords, offset, labels, fit.joints)
+        cloth = np.flatnonzero(labels > 0)
+        face_index, bary = closest_triangle_barycentrics(V[cloth], fit.vertices, model.faces)[:2]
+        body = np.einsum("bk,bkd->bd", bary, fit.vertices[model.faces[face_index]])
+        coords, offset = clothed_joint_coordinates(coords, offset, labels, fit.joints, V, body)
     joints = coords @ V + offset
     joints_s = time.perf_counter() - tic
 
