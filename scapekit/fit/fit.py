@@ -124,14 +124,11 @@ def _two_way(fitter, v, cap=TRIAL_CAP):
 def _overlap(fitter, yaw, pose, cap=0.1):
     """How badly a start overlaps the scan: the mean body in ``pose``, turned by ``yaw``,
     scaled to the scan's height and centred on it by surface; the mean of the two-way
-    nearest-point distances (metres, each truncated at ``cap``) over a fixed sample of each."""
+    nearest-point distances (:func:`_two_way`, each truncated at ``cap``)."""
     params = initial_params(fitter.jm, len(fitter.pose_bones), yaw=yaw, pose=pose, dtype=fitter.dtype)
     v, _ = fitter.posed(params)
     scale = np.ptp(fitter.points[:, 1]) / max(np.ptp(v[:, 1]), 1e-6)
-    v = (v - surface_centre(v)) * scale + fitter.centre
-    d_model = np.minimum(fitter.tree.query(v[fitter.model_sample], distance_upper_bound=cap)[0], cap)
-    d_scan = np.minimum(cKDTree(v).query(fitter.scan_sample, distance_upper_bound=cap)[0], cap)
-    return float(d_model.mean() + d_scan.mean())
+    return _two_way(fitter, (v - surface_centre(v)) * scale + fitter.centre, cap)
 
 
 class _Fitter:

@@ -87,11 +87,12 @@ def level_surface(points, faces, mask):
     F = F[np.asarray(mask)[F].all(axis=1)]
     if len(F) == 0:
         return None
-    T = np.asarray(points, dtype=np.float64)[F]
-    cross = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
-    up = cross[:, 1] > np.cos(np.radians(10.0)) * 2 * area
-    h = T[:, :, 1].mean(axis=1) - float(np.min(points[:, 1]))
+    from ..geometry import triangle_areas, triangle_normals
+
+    P = np.asarray(points, dtype=np.float64)
+    area = triangle_areas(P, F)
+    up = triangle_normals(P, F)[:, 1] > np.cos(np.radians(10.0))
+    h = P[F, 1].mean(axis=1) - float(P[:, 1].min())
     keep = up & (h > SEAT_HEIGHTS[0]) & (h < SEAT_HEIGHTS[1])
     if area[keep].sum() < SEAT_AREA:
         return None

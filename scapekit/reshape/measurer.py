@@ -21,6 +21,9 @@ from .measurements import (BAND, CROTCH_RADIUS, DEFAULT_DENSITY, ISO_MEASUREMENT
 
 __all__ = ["BodyMeasurer"]
 
+#: what an open mesh's note says when no fitted body closes it (after "mass, bmi:")
+OPEN_NOTE = "the mesh is not closed (it has holes) and no fitted body was given to close them"
+
 
 class BodyMeasurer:
     """The measurements of a body mesh and of any moved copy of it (same vertices and faces).
@@ -45,6 +48,9 @@ class BodyMeasurer:
         kg/m³ for the mass.
     attributes : {"iso", "paper"}
         :data:`ISO_MEASUREMENTS` or the paper's six (:data:`PAPER_MEASUREMENTS`).
+    open_note : str, optional
+        Why an open mesh without ``closing`` has no mass, as its note says after "mass, bmi:"
+        (default: no fitted body was given; the reshaper says its fit failed).
 
     Notes
     -----
@@ -57,7 +63,8 @@ class BodyMeasurer:
     """
 
     def __init__(self, vertices, faces, landmarks: Landmarks | None = None, parts=None, *, closing=None,
-                 up=(0.0, 1.0, 0.0), density: float = DEFAULT_DENSITY, attributes: str = "iso"):
+                 up=(0.0, 1.0, 0.0), density: float = DEFAULT_DENSITY, attributes: str = "iso",
+                 open_note: str = OPEN_NOTE):
         from ..geometry import vertex_normals
 
         V = as_points(vertices, "vertices")
@@ -75,6 +82,7 @@ class BodyMeasurer:
             raise BadInputError(f"attributes {attributes!r}: give 'iso' or 'paper'")
         self.faces, self.parts, self.attributes = np.ascontiguousarray(F, dtype=np.int64), parts, attributes
         self.names = ISO_MEASUREMENTS if attributes == "iso" else PAPER_MEASUREMENTS
+        self.open_note = str(open_note)
         self.density = float(as_positive(density, "density"))
         self.up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
         self.n_verts = len(V)
@@ -362,8 +370,7 @@ class BodyMeasurer:
             out["mass"] = vol * self.density
             out["bmi"] = out["mass"] / crown**2
         else:
-            notes.append("mass, bmi: the mesh is not closed (it has holes) and no fitted body was given "
-                         "to close them")
+            notes.append(f"mass, bmi: {self.open_note}")
         lateral = at("hip_l") - at("hip_r")
         lateral -= (lateral @ n) * n
         lateral /= np.linalg.norm(lateral)

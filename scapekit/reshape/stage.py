@@ -56,7 +56,6 @@ TOLERANCE = {"cm": 0.02, "kg": 0.02, "kg/m²": 0.005}
 #: reading from scratch, until that reading is within EXACT_SLACK x TOLERANCE of every goal.
 EXACT_ROUNDS = 3
 EXACT_SLACK = 5.0
-_NO_MASS = "mass, bmi:"                        # how a note on a missing mass starts
 _PERCENT = re.compile(r"\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+))\s*%\s*")
 
 
@@ -201,13 +200,11 @@ class Reshaper:
         self._closing0 = M0
         closing = (M0, model.faces) if fit.passed else None
         self.measurer = BodyMeasurer(self.vertices0, scan.faces, self.scan_landmarks, self.parts, closing=closing,
-                                     density=self.density, attributes=attributes)
+                                     density=self.density, attributes=attributes,
+                                     open_note="the scan has holes and its fit failed its quality check, so the "
+                                               "fitted body cannot close them")
         measured = self.measurer.measure(self.vertices0)
         self.notes = list(measured.notes)
-        if not self.measurer.closed and closing is None:   # the reason, in place of the measurer's note
-            self.notes = [n for n in self.notes if not n.startswith(_NO_MASS)]
-            self.notes.append(f"{_NO_MASS} the scan has holes and its fit failed its quality check, so the "
-                              "fitted body cannot close them")
         self.names = tuple(measured)                                     # what this scan has
         self.before = np.array([measured[k] for k in self.names])
         self._scale = self.density / float(regression.info.get("density", DEFAULT_DENSITY))
@@ -460,10 +457,10 @@ class Reshaper:
         return X, joints
 
     # ---------------------------------------------------------------- exact path
-    def _solve(self, u, J, rows, dirs, aim, scale, history, max_iterations):
-        """Broyden's quasi-Newton solve of the fast reading for ``aim`` from ``u``, backtracking
-        when the residual grows: (u, J) at the end (J updated along every step taken)."""
-        got = self._read(u)[rows]
+    def _solve(self, u, got, J, rows, dirs, aim, scale, history, max_iterations):
+        """Broyden's quasi-Newton solve of the fast reading for ``aim`` from ``u`` (where it
+        reads ``got``), backtracking when the residual grows: (u, got, J) at the end (J updated
+        along every step taken)."""
         for _ in range(max_iterations):
             r = aim - got
             history.append(float(np.max(np.abs(r) / scale)))
@@ -482,7 +479,7 @@ class Reshaper:
             dy = trial_got - got
             J = J + np.outer(dy - J @ step, step) / (step @ step)
             u, got = trial, trial_got
-        return u, J
+        return u, got, J
 
     def reshape(self, deltas=None, targets=None, *, correlated=False, max_iterations=12) -> Reshape:
         """β* so that the reshaped scan measures what was asked, by the full solve.
@@ -513,9 +510,9 @@ class Reshaper:
         measured = None
         if cons:
             J = self.calibration[np.ix_(rows, dirs)].copy()
-            aim = target.copy()
+            aim, got = target.copy(), self.before[rows]      # the set-up's reading is the fast one at u = 0
             for _ in range(1 + EXACT_ROUNDS):
-                u, J = self._solve(u, J, rows, dirs, aim, scale, history, max_iterations)
+                u, got, J = self._solve(u, got, J, rows, dirs, aim, scale, history, max_iterations)
                 # The fast reading re-reads the set-up's floor, crown and bands; the file is read
                 # from scratch. Where the two differ, aim the fast reading off by the difference
                 # (a defect correction) until the reading from scratch meets the goal.
@@ -528,16 +525,14 @@ class Reshaper:
                 aim = aim - (exact - target)
         betas = self.fit.betas + self.directions @ u
         X = self.transfer.apply(self.body(betas)[0])     # the full solve of the chosen β
-        B = (self._closing0.ravel() + u @ self._closing_basis).reshape(-1, 3)
-        if measured is None:
-            measured = self.measurer.measure(X, B, exact=True)
+        if measured is None:                             # nothing constrained: u = 0
+            measured = self.measurer.measure(*self._at(u), exact=True)
         joints = self.rig.joints_for(X) if self.rig is not None else None
         achieved = {k: float(measured[k]) for k in self.names}
         report = {"iterations": len(history), "residual": history, "exact_rounds": rounds,
                   "seconds": time.perf_counter() - tic,
                   "correlated": bool(correlated), "direction_coefficients": u.tolist(),
-                  "notes": list(dict.fromkeys([*self.notes, *(n for n in measured.notes if not (
-                      n.startswith(_NO_MASS) and any(m.startswith(_NO_MASS) for m in self.notes)))]))}
+                  "notes": list(dict.fromkeys([*self.notes, *measured.notes]))}
         misses = [f"{k} by {achieved[k] - goal[k]:+.2f} {unit_of(k)}" for k in cons
                   if abs(achieved[k] - goal[k]) > 25 * TOLERANCE[unit_of(k)]]
         if misses:

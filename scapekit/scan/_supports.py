@@ -95,12 +95,13 @@ def find_support(points: np.ndarray, faces: np.ndarray, outward: float = 1.0):
     above = corner_y.max(axis=1) <= top + _ABOVE * extent
     level = np.abs(corner_y - top).max(axis=1) <= _ABOVE * extent
     below = corner_y.min(axis=1) < top - _ABOVE * extent
+    on_top = level & (up > _FLAT_TOP)
     support_face = np.zeros(len(faces), dtype=bool)
-    support_face[low_faces] = above & ((level & (up > _FLAT_TOP)) | below)
+    support_face[low_faces] = above & (on_top | below)
     if not support_face.any():
         return None
     top_face = np.zeros(len(faces), dtype=bool)
-    top_face[low_faces] = level & (up > _FLAT_TOP)
+    top_face[low_faces] = on_top
     if _hangs_below(points, faces, support_face, top_face, top, extent):
         return None
     body_uses = np.bincount(faces[~support_face].ravel(), minlength=len(points))
@@ -118,15 +119,12 @@ def _hangs_below(points, faces, support_face, top_face, top, extent) -> bool:
     the top — legs hanging in front of a seat. A person stands *on* a floor, disc or plinth; a
     seat with a body round it is left in (the fit names it: :func:`scapekit.fit.report.
     level_surface`)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from ..geometry import vertex_components
 
     idx = np.flatnonzero(support_face)
     F = faces[idx]
     n = len(points)
-    rows = np.repeat(np.arange(len(idx)), 3)
-    incidence = coo_matrix((np.ones(rows.size), (rows, F.ravel())), shape=(len(idx), n)).tocsr()
-    _, comp = connected_components(incidence @ incidence.T, directed=False)
+    comp = vertex_components(F, n)[1][F[:, 0]]                 # the piece of each support face
     body_vertex = np.bincount(faces[~support_face].ravel(), minlength=n) > 0
     lowest = points[F, 1].min(axis=1)
     for c in np.unique(comp):
