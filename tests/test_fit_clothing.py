@@ -61,6 +61,35 @@ def test_labels_find_a_loose_shirt_and_hair_and_leave_the_skin(template, dressed
     assert where[0] == "hair" and "torso" in where and "thighs" not in where
 
 
+def test_a_garment_the_body_pokes_through_in_places_is_still_cloth(template, dressed):
+    """A body swollen into a garment sticks out of it in places (a skirt's thighs): the rest of
+    the garment is still cloth, so the asymmetric pairs can push the body back under it."""
+    V, F, torso, scalp, W, names = dressed
+    N = vertex_normals(V, F)
+    poke = torso & (V[:, 2] > np.percentile(V[torso, 2], 85))        # the front of the torso
+    V = V - N * (0.035 * poke)[:, None]                              # 1 cm inside the body there
+    offsets, _, nearest = signed_offsets(V, template.vertices, vertex_normals(template.vertices, template.faces))
+    assert np.mean(offsets[torso] < -0.006) > 0.05                  # beyond the old whole-part veto
+    labels = label_scan(V, offsets, nearest, W, names, faces=F)
+    assert np.mean(labels[torso & ~poke] == GARMENT) > 0.8
+
+
+def test_a_head_the_scan_lies_on_both_sides_of_is_not_hair(template, dressed):
+    """A head not yet turned to the scan's (its back outside the body, its face inside) is a
+    misfit, not hair: labelled hair, it would stop pulling the head round."""
+    V, F, torso, scalp, W, names = dressed
+    from scapekit.rig import interpolation_matrix
+
+    P, _ = interpolation_matrix(V, template.vertices, template.faces)
+    on_head = np.asarray(P @ W)[:, names.index("head")] > 0.5
+    shifted = V.copy()
+    shifted[on_head] += [0.0, 0.0, -0.02]                           # the scan's head 2 cm behind M''s
+    offsets, _, nearest = signed_offsets(shifted, template.vertices, vertex_normals(template.vertices, template.faces))
+    labels = label_scan(shifted, offsets, nearest, W, names, faces=F)
+    assert np.mean(labels[on_head] == HAIR) < 0.05
+    assert np.mean(labels[torso] == GARMENT) > 0.9                  # the shirt is still found
+
+
 def test_a_bare_noisy_scan_has_no_cloth(template, dressed):
     V, F, torso, scalp, W, names = dressed
     bare = V - vertex_normals(V, F) * (0.025 * torso + 0.02 * scalp)[:, None]

@@ -9,9 +9,15 @@ scan (a soft score smoothed over the scan's edges, then garment islands and skin
 smaller than ``min_share`` of the scan absorbed by their surroundings), since a garment is a
 region, not a scatter of points. Three rules keep it honest:
 
-* cloth lies *outside* the body only: a body part the scan lies on both sides of (more than
+* cloth lies *outside* the body only, and a head the scan lies on both sides of (more than
   ``through_share`` of it over ``through_mm`` inside the body) is misfitted, not dressed — a
-  head not yet turned to the scan's, an arm off — and none of it is cloth;
+  head not yet turned to the scan's, whose face would be taken for hair and stop pulling it
+  round — so none of it is hair. Only the head (:data:`MISFIT_BONES`): a body swollen into a
+  skirt or a hair curtain pokes through it in places too (measured on ``bench/bench_clothed.py``'s
+  skirts: 8–17 % of the thighs' and pelvis's scan over 6 mm inside, 10–30 % over 8 mm outside),
+  and vetoing those parts kept the skirt labelled skin and the body swollen; there the
+  asymmetric pairs (:mod:`~scapekit.fit.correspondences`) push the body back in where it pokes
+  through, as they do a misplaced limb;
 * a separate piece of the scan (a skirt, a shoe, a hair curtain modelled apart) that is mostly
   cloth is cloth throughout; the hands (whose fingers the fit does not pose) never are;
 * cloth on the head — vertices whose closest body point weighs mostly on ``head`` or
@@ -29,13 +35,16 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-__all__ = ["SKIN", "GARMENT", "HAIR", "LABEL_NAMES", "label_scan", "signed_offsets", "scan_graph"]
+__all__ = ["SKIN", "GARMENT", "HAIR", "LABEL_NAMES", "MISFIT_BONES", "label_scan", "signed_offsets", "scan_graph"]
 
 SKIN, GARMENT, HAIR = 0, 1, 2
 LABEL_NAMES = ("skin", "garment", "hair")
 
 #: bones whose skin weights make a body point part of the head, for hair.
 HEAD_BONES = ("head", "neck_01")
+#: bones whose scan, lying on both sides of the body, marks a misfit rather than cloth (the
+#: module docstring says why the head alone)
+MISFIT_BONES = ("head",)
 #: bone name prefixes of the hands (never labelled cloth)
 HAND_BONES = ("hand", "thumb", "index", "middle", "ring", "pinky")
 
@@ -103,7 +112,7 @@ def _absorb_small(mask, A, min_size):
 
 
 def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=None, graph=None,
-               garment_mm=10.0, ramp_mm=5.0, smoothing=6, min_share=0.004, through_mm=6.0, through_share=0.05):
+               garment_mm=10.0, ramp_mm=5.0, smoothing=6, min_share=0.004, through_mm=6.0, through_share=0.05, misfit_bones=MISFIT_BONES):
     """Skin / garment / hair label of each scan vertex (module docstring).
 
     Parameters
@@ -129,9 +138,11 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     min_share : float
         Garment and skin islands smaller than this share of the scan's vertices are absorbed.
     through_mm, through_share : float
-        A body part (the scan vertices nearest to one bone's skin) more than ``through_share``
-        of whose scan lies over ``through_mm`` *inside* the body is misfitted there, and none of
-        it is cloth: cloth is outside the body only.
+        A body part of ``misfit_bones`` (the scan vertices nearest to one bone's skin) more
+        than ``through_share`` of whose scan lies over ``through_mm`` *inside* the body is
+        misfitted there, and none of it is cloth.
+    misfit_bones : sequence of str
+        The bones that test applies to (default :data:`MISFIT_BONES`, the head).
 
     Returns
     -------
@@ -145,12 +156,12 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     cloth = _smooth(score, A, smoothing) > 0.5
     w = np.asarray(model_weights)
     bone = np.argmax(w[np.asarray(nearest)], axis=1)
-    # cloth lies outside the body only; a body part the scan lies on both sides of — the body
-    # sticking out of the scan there too, by more than ``through_mm`` — is a misfit (a head
-    # not yet turned, an arm off), not cloth
+    # a head the scan lies on both sides of — the body sticking out of the scan there too, by
+    # more than ``through_mm`` — is a misfit (not yet turned), not hair
     through = offsets < -through_mm / 1000.0
     size = np.bincount(bone, minlength=w.shape[1])
     misfit = np.bincount(bone, weights=through, minlength=w.shape[1]) > through_share * np.maximum(size, 1)
+    misfit &= np.isin(np.asarray(bone_names), misfit_bones)
     cloth &= ~misfit[bone]
     min_size = max(20, int(min_share * n))
     cloth = _absorb_small(cloth, A, min_size)
