@@ -90,6 +90,25 @@ def test_a_head_the_scan_lies_on_both_sides_of_is_not_hair(template, dressed):
     assert np.mean(labels[torso] == GARMENT) > 0.9                  # the shirt is still found
 
 
+def test_a_fit_far_from_the_scan_finds_no_cloth_where_it_is_off(template, dressed):
+    """The legs off (the scan's legs in front of M''s: their fronts 2 cm outside the body, their
+    backs 1.2 cm inside) under a loose shirt. With that share of the scan inside the body under
+    ``unconverged_share`` the fronts are taken for trousers (the head-only misfit rule); over it
+    the fit is not yet converged, the legs are no cloth, and the shirt is still found."""
+    V, F, torso, scalp, W, names = dressed
+    legs = ~torso & ~scalp & (V[:, 1] < 0.9)
+    N = vertex_normals(V, F)
+    V = V + (np.where(N[:, 2] > 0.3, 0.02, -0.012) * legs)[:, None] * N
+    offsets, _, nearest = signed_offsets(V, template.vertices, vertex_normals(template.vertices, template.faces))
+    inside = np.mean(offsets < -0.006)
+    front = legs & (N[:, 2] > 0.3)
+    lenient = label_scan(V, offsets, nearest, W, names, faces=F, unconverged_share=inside + 0.01)
+    strict = label_scan(V, offsets, nearest, W, names, faces=F, unconverged_share=inside - 0.01)
+    assert np.mean(lenient[front] != SKIN) > 0.5
+    assert np.mean(strict[legs] != SKIN) < 0.05
+    assert np.mean(strict[torso] == GARMENT) > 0.9
+
+
 def test_a_bare_noisy_scan_has_no_cloth(template, dressed):
     V, F, torso, scalp, W, names = dressed
     bare = V - vertex_normals(V, F) * (0.025 * torso + 0.02 * scalp)[:, None]

@@ -17,7 +17,11 @@ region, not a scatter of points. Three rules keep it honest:
   skirts: 8–17 % of the thighs' and pelvis's scan over 6 mm inside, 10–30 % over 8 mm outside),
   and vetoing those parts kept the skirt labelled skin and the body swollen; there the
   asymmetric pairs (:mod:`~scapekit.fit.correspondences`) push the body back in where it pokes
-  through, as they do a misplaced limb;
+  through, as they do a misplaced limb. A fit not yet near the scan anywhere — more than
+  ``unconverged_share`` of the whole scan over ``through_mm`` inside the body (a draped statue
+  the body misses by 4 cm: 29 %; the clothed bench's cases at their first labels: 7–11 %) —
+  has the test on every body part, else its cloth grows round by round as the body shrinks
+  away from the scan (measured on that statue: 46 % → 91 % cloth, the fit 38 → 76 mm);
 * a separate piece of the scan (a skirt, a shoe, a hair curtain modelled apart) that is mostly
   cloth is cloth throughout; the hands (whose fingers the fit does not pose) never are;
 * cloth on the head — vertices whose closest body point weighs mostly on ``head`` or
@@ -112,7 +116,8 @@ def _absorb_small(mask, A, min_size):
 
 
 def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=None, graph=None,
-               garment_mm=10.0, ramp_mm=5.0, smoothing=6, min_share=0.004, through_mm=6.0, through_share=0.05, misfit_bones=MISFIT_BONES):
+               garment_mm=10.0, ramp_mm=5.0, smoothing=6, min_share=0.004, through_mm=6.0, through_share=0.05, misfit_bones=MISFIT_BONES,
+               unconverged_share=0.2):
     """Skin / garment / hair label of each scan vertex (module docstring).
 
     Parameters
@@ -142,7 +147,10 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
         than ``through_share`` of whose scan lies over ``through_mm`` *inside* the body is
         misfitted there, and none of it is cloth.
     misfit_bones : sequence of str
-        The bones that test applies to (default :data:`MISFIT_BONES`, the head).
+        The bones that test applies to (default :data:`MISFIT_BONES`, the head)...
+    unconverged_share : float
+        ... or every bone, when more than this share of the whole scan lies over
+        ``through_mm`` inside the body.
 
     Returns
     -------
@@ -157,11 +165,13 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     w = np.asarray(model_weights)
     bone = np.argmax(w[np.asarray(nearest)], axis=1)
     # a head the scan lies on both sides of — the body sticking out of the scan there too, by
-    # more than ``through_mm`` — is a misfit (not yet turned), not hair
+    # more than ``through_mm`` — is a misfit (not yet turned), not hair; any body part is, in a
+    # fit that is not yet near the scan anywhere
     through = offsets < -through_mm / 1000.0
     size = np.bincount(bone, minlength=w.shape[1])
     misfit = np.bincount(bone, weights=through, minlength=w.shape[1]) > through_share * np.maximum(size, 1)
-    misfit &= np.isin(np.asarray(bone_names), misfit_bones)
+    if through.mean() <= unconverged_share:
+        misfit &= np.isin(np.asarray(bone_names), misfit_bones)
     cloth &= ~misfit[bone]
     min_size = max(20, int(min_share * n))
     cloth = _absorb_small(cloth, A, min_size)
