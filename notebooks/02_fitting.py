@@ -299,7 +299,8 @@ print("scan vertices within 2 / 5 / 10 mm of M': "
 # Clothed people are scanned in their clothes, and the body is *inside* them (Bălan & Black
 # 2008; Zhang et al. 2017, BUFF). The fit labels every scan vertex (`fit.scan_labels`: 0 skin,
 # 1 garment, 2 hair) from its signed distance to M' — farther than 8 mm outside it is cloth,
-# made coherent over the scan's edges; cloth on the head is hair — and from round
+# and so is the region around such cloth farther than 6 mm out (a hysteresis), made coherent
+# over the scan's edges; cloth on the head is hair — and from round
 # `label_from` on it weights the pairs on cloth asymmetrically: cloth outside the body pulls
 # it out weakly, the body poking through the cloth is pushed back strongly, skin stays
 # symmetric. The verdict says `passed with clothing` and where (`fit.quality["garments"]`).

@@ -109,6 +109,28 @@ def test_a_fit_far_from_the_scan_finds_no_cloth_where_it_is_off(template, dresse
     assert np.mean(strict[torso] == GARMENT) > 0.9
 
 
+def test_cloth_grows_from_where_it_is_clear_into_its_tighter_parts(template, dressed):
+    """Hysteresis: a shirt 7 mm out (under ``garment_mm``, over ``grow_mm``) whose lower part
+    hangs 15 mm out is a garment throughout; thighs 7 mm out with nothing clearer on them stay
+    skin (a fit's misfit, not trousers)."""
+    V, F, torso, scalp, W, names = dressed
+    N = vertex_normals(V, F)
+    from scapekit.rig import interpolation_matrix
+
+    P, _ = interpolation_matrix(V, template.vertices, template.faces)
+    w = np.asarray(P @ W)
+    thighs = w[:, [names.index("thigh_l"), names.index("thigh_r")]].sum(axis=1) > 0.9
+    hem = torso & (V[:, 1] < np.percentile(V[torso, 1], 30))
+    bare = V - N * (0.025 * torso + 0.02 * scalp)[:, None]
+    V = bare + N * (0.007 * (torso | thighs) + 0.008 * hem)[:, None]
+    offsets, _, nearest = signed_offsets(V, template.vertices, vertex_normals(template.vertices, template.faces))
+    labels = label_scan(V, offsets, nearest, W, names, faces=F)
+    assert np.mean(labels[torso & ~hem] == GARMENT) > 0.8
+    assert np.mean(labels[thighs] == SKIN) > 0.95
+    alone = label_scan(V, offsets, nearest, W, names, faces=F, grow_mm=None)
+    assert np.mean(alone[torso & ~hem] == GARMENT) < 0.2
+
+
 def test_a_bare_noisy_scan_has_no_cloth(template, dressed):
     V, F, torso, scalp, W, names = dressed
     bare = V - vertex_normals(V, F) * (0.025 * torso + 0.02 * scalp)[:, None]

@@ -40,7 +40,7 @@ from .._progress import as_progress, steps
 from ..geometry import vertex_normals
 from .correspondences import Pairs, compatible_pairs
 from .initial_pose import facing_yaws, pose_candidates, surface_centre
-from .labels import label_scan, scan_graph, signed_offsets
+from .labels import GARMENT_MM, GROW_MM, label_scan, scan_graph, signed_offsets
 from .report import fit_stats, unexplained_parts
 from .stage import surface_offsets
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
@@ -79,8 +79,10 @@ class FitOptions:
     clothing: bool = True
     label_from: int = 8
     label_every: int = 3
-    #: a scan vertex farther outside the body than this (mm) is cloth
-    garment_mm: float = 8.0
+    #: a scan vertex farther outside the body than this (mm) is cloth, and one farther than
+    #: ``grow_mm`` in a region holding such cloth (:func:`~scapekit.fit.labels.label_scan`)
+    garment_mm: float = GARMENT_MM
+    grow_mm: float = GROW_MM
     #: how much cloth outside the body pulls it out (a weight factor on its pairs) and within
     #: what distance (Cauchy scale, metres): where a garment rests on the body, not where it
     #: hangs away (:func:`~scapekit.fit.correspondences.compatible_pairs`)
@@ -214,7 +216,8 @@ class _Fitter:
         v, _ = self.posed(params)
         offsets, _, nearest = signed_offsets(self.points, v, vertex_normals(v, self.faces))
         labels = label_scan(self.points, offsets, nearest, self.model.weights, self.model.bone_names,
-                            graph=self.graph, garment_mm=self.options.garment_mm)
+                            graph=self.graph, garment_mm=self.options.garment_mm,
+                            grow_mm=self.options.grow_mm)
         before = 0 if self.labels is None else int((self.labels > 0).sum())
         self.labels = labels if (labels > 0).any() else None
         grew = int((labels > 0).sum()) > before + 0.002 * len(labels)
@@ -464,7 +467,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     labels = np.zeros(len(points), np.int8)
     if options.clothing:
         labels = label_scan(points, offsets, nearest, model.weights, names, faces=faces,
-                            garment_mm=options.garment_mm)
+                            garment_mm=options.garment_mm, grow_mm=options.grow_mm)
     stats, explained = fit_stats(residuals, offsets, labels, vertices, model.faces, points, tree, nearest, normals)
     full_pose = np.zeros((model.n_joints, 3))
     full_pose[np.asarray(pose_index)] = np.asarray(params["pose"])

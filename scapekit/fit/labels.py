@@ -7,7 +7,12 @@ from its signed distance to M' (positive outside): skin within ``garment_mm`` of
 inside it), garment or hair beyond — after the labels are made spatially coherent on the
 scan (a soft score smoothed over the scan's edges, then garment islands and skin islands
 smaller than ``min_share`` of the scan absorbed by their surroundings), since a garment is a
-region, not a scatter of points. Three rules keep it honest:
+region, not a scatter of points. The threshold has hysteresis, as edges do in Canny's
+detector: a region beyond ``grow_mm`` (6 mm) that holds cloth beyond ``garment_mm`` (8 mm) is
+cloth throughout — a garment's ease varies and the body swells into its tighter parts, while
+a lone region between the two is a fit's misfit (measured: one threshold of 6 mm took 1.9 % of
+the bare CGAL man, fitted at 4.3 mm, for trousers on the shanks; with the hysteresis none, and
+``bench/bench_clothed.py``'s ½·L1 went 0.0626 → 0.0590). Three rules keep it honest:
 
 * cloth lies *outside* the body only, and a head the scan lies on both sides of (more than
   ``through_share`` of it over ``through_mm`` inside the body) is misfitted, not dressed — a
@@ -39,13 +44,17 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-__all__ = ["SKIN", "GARMENT", "HAIR", "LABEL_NAMES", "MISFIT_BONES", "label_scan", "signed_offsets", "scan_graph"]
+__all__ = ["SKIN", "GARMENT", "HAIR", "LABEL_NAMES", "GARMENT_MM", "GROW_MM", "MISFIT_BONES", "label_scan", "signed_offsets", "scan_graph"]
 
 SKIN, GARMENT, HAIR = 0, 1, 2
 LABEL_NAMES = ("skin", "garment", "hair")
 
 #: bones whose skin weights make a body point part of the head, for hair.
 HEAD_BONES = ("head", "neck_01")
+#: a scan vertex farther outside the body than this (mm) is cloth ...
+GARMENT_MM = 8.0
+#: ... and so is one farther than this, in a region that holds such cloth (hysteresis)
+GROW_MM = 6.0
 #: bones whose scan, lying on both sides of the body, marks a misfit rather than cloth (the
 #: module docstring says why the head alone)
 MISFIT_BONES = ("head",)
@@ -116,8 +125,8 @@ def _absorb_small(mask, A, min_size):
 
 
 def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=None, graph=None,
-               garment_mm=10.0, ramp_mm=5.0, smoothing=6, min_share=0.004, through_mm=6.0, through_share=0.05, misfit_bones=MISFIT_BONES,
-               unconverged_share=0.2):
+               garment_mm=GARMENT_MM, ramp_mm=5.0, smoothing=6, min_share=0.004, through_mm=6.0, through_share=0.05, misfit_bones=MISFIT_BONES,
+               unconverged_share=0.2, grow_mm=GROW_MM):
     """Skin / garment / hair label of each scan vertex (module docstring).
 
     Parameters
@@ -136,6 +145,9 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
         :func:`scan_graph`, when the caller has it.
     garment_mm : float
         Offset beyond which a vertex is cloth (the score is ½ there).
+    grow_mm : float or None
+        Hysteresis: a connected region beyond this offset that holds cloth (after small
+        islands are absorbed) is cloth throughout; None: no growing.
     ramp_mm : float
         Width of the soft score's ramp around ``garment_mm``.
     smoothing : int
@@ -175,6 +187,15 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     cloth &= ~misfit[bone]
     min_size = max(20, int(min_share * n))
     cloth = _absorb_small(cloth, A, min_size)
+    if grow_mm is not None and grow_mm < garment_mm and cloth.any():
+        # hysteresis: a region over ``grow_mm`` outside the body is cloth where it holds cloth
+        low = np.clip((1000 * offsets - grow_mm) / (2 * ramp_mm) + 0.5, 0.0, 1.0)
+        wide = (_smooth(low, A, smoothing) > 0.5) & ~misfit[bone] | cloth
+        n_comp, comp = connected_components(A[wide][:, wide], directed=False)
+        seeded = np.zeros(n_comp, bool)
+        seeded[comp[cloth[wide]]] = True
+        cloth = np.zeros(n, bool)
+        cloth[np.flatnonzero(wide)[seeded[comp]]] = True
     cloth = ~_absorb_small(~cloth, A, min_size)
     names = list(bone_names)
     hands = [i for i, b in enumerate(names) if b.startswith(HAND_BONES)]
