@@ -44,7 +44,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-__all__ = ["SKIN", "GARMENT", "HAIR", "LABEL_NAMES", "GARMENT_MM", "GROW_MM", "MISFIT_BONES", "label_scan", "signed_offsets", "scan_graph"]
+__all__ = ["SKIN", "GARMENT", "HAIR", "LABEL_NAMES", "GARMENT_MM", "GROW_MM", "MISFIT_BONES", "label_scan",
+           "signed_offsets", "scan_graph"]
 
 SKIN, GARMENT, HAIR = 0, 1, 2
 LABEL_NAMES = ("skin", "garment", "hair")
@@ -125,8 +126,8 @@ def _absorb_small(mask, A, min_size):
 
 
 def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=None, graph=None,
-               garment_mm=GARMENT_MM, ramp_mm=5.0, smoothing=6, min_share=0.004, through_mm=6.0, through_share=0.05, misfit_bones=MISFIT_BONES,
-               unconverged_share=0.2, grow_mm=GROW_MM):
+               garment_mm=GARMENT_MM, grow_mm=GROW_MM, ramp_mm=5.0, smoothing=6, min_share=0.004,
+               through_mm=6.0, through_share=0.05, misfit_bones=MISFIT_BONES, unconverged_share=0.2):
     """Skin / garment / hair label of each scan vertex (module docstring).
 
     Parameters
@@ -149,7 +150,7 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
         Hysteresis: a connected region beyond this offset that holds cloth (after small
         islands are absorbed) is cloth throughout; None: no growing.
     ramp_mm : float
-        Width of the soft score's ramp around ``garment_mm``.
+        Width of the soft score's ramp around ``garment_mm`` (and ``grow_mm``).
     smoothing : int
         Rounds of neighbour averaging of the score.
     min_share : float
@@ -172,8 +173,11 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     n = len(points)
     A = graph if graph is not None else scan_graph(points, faces)
     offsets = np.asarray(offsets)
-    score = np.clip((1000 * offsets - garment_mm) / (2 * ramp_mm) + 0.5, 0.0, 1.0)
-    cloth = _smooth(score, A, smoothing) > 0.5
+
+    def beyond(mm):  # the smoothed soft score of lying over ``mm`` outside the body, thresholded
+        return _smooth(np.clip((1000 * offsets - mm) / (2 * ramp_mm) + 0.5, 0.0, 1.0), A, smoothing) > 0.5
+
+    cloth = beyond(garment_mm)
     w = np.asarray(model_weights)
     bone = np.argmax(w[np.asarray(nearest)], axis=1)
     # a head the scan lies on both sides of — the body sticking out of the scan there too, by
@@ -189,8 +193,7 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     cloth = _absorb_small(cloth, A, min_size)
     if grow_mm is not None and grow_mm < garment_mm and cloth.any():
         # hysteresis: a region over ``grow_mm`` outside the body is cloth where it holds cloth
-        low = np.clip((1000 * offsets - grow_mm) / (2 * ramp_mm) + 0.5, 0.0, 1.0)
-        wide = (_smooth(low, A, smoothing) > 0.5) & ~misfit[bone] | cloth
+        wide = (beyond(grow_mm) & ~misfit[bone]) | cloth
         n_comp, comp = connected_components(A[wide][:, wide], directed=False)
         seeded = np.zeros(n_comp, bool)
         seeded[comp[cloth[wide]]] = True
