@@ -1,6 +1,7 @@
 """Geometry kernels several stages share: one public function (or solver) per module.
 
 NumPy / SciPy side of scapekit: triangle areas, normals and frames, vertex normals and areas,
+a mesh's unique edges,
 deformation gradients, sparse operators (gradient, cotangent Laplacian), the Poisson
 reconstruction of eq. 1, mean-value coordinates (eq. 4), linear blend skinning (eq. 2), the
 usable-triangle rule and SPD factorisation of the Laplacian solves, and rotation matrices as
@@ -15,6 +16,7 @@ private unchecked core (``_vertex_normals`` ...).
 from .cotangent_laplacian import cotangent_laplacian as cotangent_laplacian
 from .deformation_gradients import deformation_gradients as deformation_gradients
 from .gradient_operator import gradient_operator as gradient_operator
+from .mesh_edges import mesh_edges as mesh_edges
 from .mvc import mean_value_coordinates as mean_value_coordinates
 from .poisson import PoissonReconstruction as PoissonReconstruction
 from .quaternions import matrix_to_quaternion as matrix_to_quaternion

@@ -36,6 +36,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from .._checks import as_array, as_faces, as_points
 from ..errors import BadInputError
+from ..geometry.mesh_edges import _mesh_edges
 
 __all__ = ["plane_section", "section_loops", "convex_girth", "enclosed_volume", "boundary_edges", "floor_plane",
            "crown_height", "stature", "plane_basis"]
@@ -368,12 +369,8 @@ def boundary_edges(faces) -> np.ndarray:
     F = np.asarray(faces, dtype=np.int64)
     if F.size == 0:
         return np.zeros((0, 2), np.int64)
-    edges = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    n = int(F.max()) + 1
-    keys = np.minimum(edges[:, 0], edges[:, 1]) * n + np.maximum(edges[:, 0], edges[:, 1])
-    unique, counts = np.unique(keys, return_counts=True)
-    once = unique[counts == 1]
-    return np.stack([once // n, once % n], axis=1)
+    edges, _, counts = _mesh_edges(F.reshape(-1, 3), int(F.max()) + 1)
+    return edges[counts == 1]
 
 
 # --------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree
 
 from .._checks import as_mesh, as_points
 from ..geometry import triangle_normals, vertex_normals
+from ..geometry.mesh_edges import _mesh_edges
 from .transfer import closest_triangle_barycentrics, normalize_rows
 
 __all__ = ["compatible_boundary", "compatible_projection"]
@@ -221,11 +222,7 @@ def _cloth_pinning(paired, face_index, bary, distance, scan_vertices, scan_norma
     # the seams where the nearest body part changes: an edge whose body points jump apart
     point = np.full((len(scan_vertices), 3), np.nan)
     point[rows] = body_point
-    f = np.asarray(faces)
-    n = len(scan_vertices)
-    pairs = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1).astype(np.int64)
-    keys = np.unique(pairs[:, 0] * n + pairs[:, 1])                 # one integer per edge: fast
-    edges = np.stack([keys // n, keys % n], axis=1)
+    edges = _mesh_edges(np.asarray(faces, dtype=np.int64), len(scan_vertices))[0]
     both = ok[edges[:, 0]] & ok[edges[:, 1]]
     e = edges[both]
     span = np.linalg.norm(point[e[:, 0]] - point[e[:, 1]], axis=1)

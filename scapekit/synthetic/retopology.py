@@ -24,6 +24,7 @@ import numpy as np
 
 from ..errors import BadInputError
 from ..geometry import vertex_normals
+from ..geometry.mesh_edges import _mesh_edges
 from ..geometry.triangle_normals import _triangle_normals as _face_normals
 
 __all__ = ["retopologise", "refine_to", "jitter_on_surface", "flip_edges"]
@@ -56,11 +57,7 @@ def retopologise(vertices: np.ndarray, faces: np.ndarray, target_verts: int,
 
 def _edges(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unique undirected edges and, per face corner j, the edge (F[:, j], F[:, j+1])."""
-    a, b = faces, np.roll(faces, -1, axis=1)
-    lo, hi = np.minimum(a, b).ravel(), np.maximum(a, b).ravel()
-    keys, inverse = np.unique(lo * (faces.max() + 1) + hi, return_inverse=True)
-    n = faces.max() + 1
-    return np.stack([keys // n, keys % n], axis=1), inverse.reshape(faces.shape)
+    return _mesh_edges(np.asarray(faces, dtype=np.int64), int(faces.max()) + 1)[:2]
 
 
 def _roll_rows(a: np.ndarray, shift: np.ndarray) -> np.ndarray:
