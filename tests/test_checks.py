@@ -121,6 +121,7 @@ _KERNELS = {
     "mean_value_coordinates": lambda F: geometry.mean_value_coordinates(TETRA_V, F, np.zeros((1, 3))),
     "PoissonReconstruction": lambda F: geometry.PoissonReconstruction(TETRA_V, F),
     "vertex_components": lambda F: geometry.vertex_components(F, len(TETRA_V)),
+    "mesh_edges": lambda F: geometry.mesh_edges(F, len(TETRA_V)),
 }
 
 
