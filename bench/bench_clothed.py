@@ -1,7 +1,7 @@
 """Clothed benchmark (issue 14): fit and rig under clothing, against the truth of bench/clothing.py.
 
     python bench/clothing.py                 # once: the clothed scans with their truth
-    python bench/bench_clothed.py [--only skirt-rest ...] [--cold] [--no-boneheat]
+    python bench/bench_clothed.py [--only skirt-rest ...] [--cold] [--no-boneheat] [--seed N]
 
 Per case (``bench/data/clothed/manifest.json``): the scan is loaded (a plinth removed by the
 loader), fitted (:func:`scapekit.fit.fit_scan`, defaults) and rigged with ``throw=True`` —
@@ -59,6 +59,8 @@ def main(argv=None) -> int:
     parser.add_argument("--cold", action="store_true", help=f"time `scapekit rig` on {COLD_CASE}, fresh process")
     parser.add_argument("--no-boneheat", action="store_true", help="skip the bone-heat baseline (slow)")
     parser.add_argument("--json", type=Path, default=HERE / "results" / "clothed.json")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="the fit's random pair samples (FitOptions.seed): how much a figure moves with them")
     args = parser.parse_args(argv)
     inputs = Inputs(args.only)
     cases = inputs.synthetic(args.scans)
@@ -73,7 +75,7 @@ def main(argv=None) -> int:
     rows = []
     for case in cases:
         try:
-            row = bench_case(case, args.scans, model, methods)
+            row = bench_case(case, args.scans, model, methods, seed=args.seed)
         except Exception as exc:  # a clothed case must fit and rig: any exception is an ERROR row
             row = error_row(case["name"], exc)
         rows.append(row)
@@ -86,21 +88,21 @@ def main(argv=None) -> int:
         print(f"\n`scapekit rig` on {COLD_CASE} ({cold.get('verts', '?')} vertices), fresh process, cached model: "
               f"{cold['seconds']:.1f} s (rc {cold['rc']})")
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps({"cases": rows, "cold": cold}, indent=1))
+    args.json.write_text(json.dumps({"cases": rows, "cold": cold, "seed": args.seed}, indent=1))
     return inputs.exit_code([*rows, *([cold] if cold and "error" in cold else [])])
 
 
-def bench_case(case, folder, model, methods):
+def bench_case(case, folder, model, methods, seed=0):
     """One row: fit, rig (throw=True, else forced), joints, body, weights, labels."""
     from scapekit.errors import QualityError
-    from scapekit.fit import fit_scan
+    from scapekit.fit import FitOptions, fit_scan
     from scapekit.rig import barycentric_weights, bone_heat_weights, rig_scan
     from scapekit.rig.stage import bone_tails
     from scapekit.scan import load_scan
 
     scan = load_scan(folder / case["file"])
     tic = time.perf_counter()
-    fit = fit_scan(scan, model)
+    fit = fit_scan(scan, model, options=FitOptions(seed=seed))
     fit_s = time.perf_counter() - tic
     forced = False
     tic = time.perf_counter()
@@ -225,10 +227,19 @@ def print_tables(rows, methods):
               f"{r.get('knees_mm', float('nan')):.1f} mm; lengths {segments}")
     wins = {m: [r["case"] for r in rows if r["winner"] == m] for m in methods}
     print("wins: " + "; ".join(f"{names[m]} {len(c)} ({', '.join(c)})" for m, c in wins.items() if c))
-    ok = (mean("joints_mm") <= 12 and mean("harmonic_l1") <= 0.06 and not any(r["forced"] for r in rows)
-          and all(r["hinges_max_mm"] <= 25 for r in chars))
+    targets = {
+        "joints ≤ 12 mm mean": mean("joints_mm") <= 12,
+        "½L1 ≤ 0.06 mean": mean("harmonic_l1") <= 0.06,
+        "none forced": not any(r["forced"] for r in rows),
+        "T-pose characters' elbows and knees ≤ 25 mm": all(r["hinges_max_mm"] <= 25 for r in chars),
+    }
+    if skirts and "barycentric" in methods:
+        targets["harmonic below barycentric on every skirt/dress case"] = all(
+            r["barycentric_l1"] > r["harmonic_l1"] for r in skirts)
     print(f"\nmean: joints {mean('joints_mm'):.1f} mm, harmonic ½L1 {mean('harmonic_l1'):.4f}, "
-          f"{sum(r['forced'] for r in rows)} of {len(rows)} forced. Issue 14 targets: {'PASS' if ok else 'FAIL'}")
+          f"{sum(r['forced'] for r in rows)} of {len(rows)} forced. Issue 14 targets: "
+          f"{'PASS' if all(targets.values()) else 'FAIL'} ("
+          + "; ".join(f"{name}: {'met' if ok else 'NOT met'}" for name, ok in targets.items()) + ")")
 
 
 if __name__ == "__main__":
