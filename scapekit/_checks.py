@@ -122,9 +122,11 @@ def _integers(arr: np.ndarray, name: str, expected: str) -> np.ndarray:
 
 def as_faces(value: Any, n_verts: int, name: str = "faces", *, allow_empty: bool = False) -> np.ndarray:
     """``value`` as a C-contiguous ``(n_faces, 3)`` int64 array of indices into ``n_verts``
-    vertices."""
+    vertices; with ``allow_empty``, any empty value (``[]`` too) is ``(0, 3)``."""
     expected = "an (n_faces, 3) integer array"
     arr = _asarray(value, name, expected)
+    if allow_empty and arr.size == 0:
+        return np.zeros((0, 3), np.int64)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise BadInputError(f"{name} should be {expected}, got shape {_shape(arr.shape)}")
     arr = _integers(arr, name, expected)

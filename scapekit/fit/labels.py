@@ -115,10 +115,15 @@ def _smooth(score, A, iterations):
     return score
 
 
+def _pieces(mask, A):
+    """``(n_pieces, piece)``: the connected pieces of the ``mask`` vertices in graph ``A``, one
+    label per masked vertex (in ``np.flatnonzero(mask)`` order)."""
+    return connected_components(A[mask][:, mask], directed=False)
+
+
 def _absorb_small(mask, A, min_size):
     """``mask`` with its connected components smaller than ``min_size`` vertices removed."""
-    sub = A[mask][:, mask]
-    n_comp, comp = connected_components(sub, directed=False)
+    n_comp, comp = _pieces(mask, A)
     sizes = np.bincount(comp, minlength=n_comp)
     keep = np.zeros(len(mask), bool)
     keep[np.flatnonzero(mask)] = sizes[comp] >= min_size
@@ -178,8 +183,8 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
         return _smooth(np.clip((1000 * offsets - mm) / (2 * ramp_mm) + 0.5, 0.0, 1.0), A, smoothing) > 0.5
 
     cloth = beyond(garment_mm)
-    w = np.asarray(model_weights)
-    bone = np.argmax(w[np.asarray(nearest)], axis=1)
+    w = np.asarray(model_weights)[np.asarray(nearest)]        # each scan vertex's body weights
+    bone = np.argmax(w, axis=1)
     # a head the scan lies on both sides of — the body sticking out of the scan there too, by
     # more than ``through_mm`` — is a misfit (not yet turned), not hair; any body part is, in a
     # fit that is not yet near the scan anywhere
@@ -188,13 +193,14 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     misfit = np.bincount(bone, weights=through, minlength=w.shape[1]) > through_share * np.maximum(size, 1)
     if through.mean() <= unconverged_share:
         misfit &= np.isin(np.asarray(bone_names), misfit_bones)
-    cloth &= ~misfit[bone]
+    misfit = misfit[bone]                                      # per scan vertex
+    cloth &= ~misfit
     min_size = max(20, int(min_share * n))
     cloth = _absorb_small(cloth, A, min_size)
     if grow_mm is not None and grow_mm < garment_mm and cloth.any():
         # hysteresis: a region over ``grow_mm`` outside the body is cloth where it holds cloth
-        wide = (beyond(grow_mm) & ~misfit[bone]) | cloth
-        n_comp, comp = connected_components(A[wide][:, wide], directed=False)
+        wide = (beyond(grow_mm) & ~misfit) | cloth
+        n_comp, comp = _pieces(wide, A)
         seeded = np.zeros(n_comp, bool)
         seeded[comp[cloth[wide]]] = True
         cloth = np.zeros(n, bool)
@@ -203,7 +209,7 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     names = list(bone_names)
     hands = [i for i, b in enumerate(names) if b.startswith(HAND_BONES)]
     if hands:  # fingers are not posed by the fit: a hand off its fit is no glove
-        cloth &= w[np.asarray(nearest)][:, hands].sum(axis=1) < 0.5
+        cloth &= w[:, hands].sum(axis=1) < 0.5
     # a separate piece of the scan (a skirt, a shoe, a hair curtain) mostly of cloth is all cloth
     n_comp, comp = connected_components(A, directed=False)
     if n_comp > 1:
@@ -214,12 +220,11 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     labels = np.where(cloth, GARMENT, SKIN).astype(np.int8)
     head = [i for i, b in enumerate(bone_names) if b in HEAD_BONES]
     if head and cloth.any():
-        on_head = w[np.asarray(nearest)[cloth]][:, head].sum(axis=1) > 0.5
+        on_head = w[cloth][:, head].sum(axis=1) > 0.5
         labels[np.flatnonzero(cloth)[on_head]] = HAIR
         # a cloth island a quarter of which lies on the head is all hair (long hair hangs from
         # the head past the neck onto the back)
-        sub = A[cloth][:, cloth]
-        n_comp, comp = connected_components(sub, directed=False)
+        n_comp, comp = _pieces(cloth, A)
         share = np.bincount(comp, weights=on_head, minlength=n_comp) / np.bincount(comp, minlength=n_comp)
         labels[np.flatnonzero(cloth)[share[comp] >= 0.25]] = HAIR
     return labels

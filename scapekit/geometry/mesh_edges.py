@@ -37,7 +37,7 @@ def mesh_edges(faces, n_vertices: int):
     ([[0, 1], [0, 2], [1, 2], [1, 3], [2, 3]], [[0, 2, 1], [2, 3, 4]], [1, 1, 2, 1, 1])
     """
     n = int(n_vertices)
-    F = as_faces(np.zeros((0, 3), np.int64) if np.size(faces) == 0 else faces, n, allow_empty=True)
+    F = as_faces(faces, n, allow_empty=True)
     return _mesh_edges(F, n)
 
 
@@ -45,6 +45,7 @@ def _mesh_edges(F, n):
     """:func:`mesh_edges` on faces already checked (int64, indices below ``n``)."""
     a, b = F, np.roll(F, -1, axis=1)
     lo, hi = np.minimum(a, b).ravel(), np.maximum(a, b).ravel()
-    keys, inverse, counts = np.unique(lo * np.int64(max(n, 1)) + hi, return_inverse=True, return_counts=True)
-    edges = np.stack([keys // max(n, 1), keys % max(n, 1)], axis=1)
+    base = np.int64(max(n, 1))
+    keys, inverse, counts = np.unique(lo * base + hi, return_inverse=True, return_counts=True)
+    edges = np.stack([keys // base, keys % base], axis=1)
     return edges, inverse.reshape(F.shape), counts

@@ -36,7 +36,7 @@ def vertex_components(faces, n_vertices: int):
     (3, array([0, 0, 0, 1, 1, 1, 2], dtype=int32))
     """
     n = int(n_vertices)
-    F = as_faces(np.zeros((0, 3), np.int64) if np.size(faces) == 0 else faces, n, allow_empty=True)
+    F = as_faces(faces, n, allow_empty=True)
     rows = np.concatenate([F[:, 0], F[:, 1], F[:, 2]])
     cols = np.concatenate([F[:, 1], F[:, 2], F[:, 0]])
     graph = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
