@@ -274,3 +274,25 @@ def test_verdicts():
                    found=["something under and around the hips and thighs (a chair, a seat?)"])
     assert chair["verdict"] == "not a person" and any("chair" in r for r in chair["reasons"])
     assert any("cannot explain" in r for r in chair["reasons"])
+
+
+def test_the_beta_prior_relaxes_less_under_clothing():
+    from scapekit.fit import FitOptions
+    from scapekit.fit.fit import CLOTHED_SHARE, beta_prior_gain
+
+    options = FitOptions()
+    bare, clothed = np.zeros(1000, np.int8), np.zeros(1000, np.int8)
+    clothed[: int(3 * CLOTHED_SHARE * 1000)] = 1                 # 3 % garment
+    stray = np.zeros(1000, np.int8)
+    stray[: int(0.5 * CLOTHED_SHARE * 1000)] = 2                 # a bare scan's few stray labels
+    assert beta_prior_gain(options, 0, None) == 100.0
+    assert beta_prior_gain(options, 3, None) == 12.5
+    # before the first labels nobody knows yet: the clothed floor
+    assert beta_prior_gain(options, options.label_from - 1, None) == options.clothed_prior_floor
+    late = options.label_from + 6
+    assert beta_prior_gain(options, late, None) == options.prior_floor == 1.0
+    assert beta_prior_gain(options, late, bare) == beta_prior_gain(options, late, stray) == 1.0
+    assert beta_prior_gain(options, late, clothed) == options.clothed_prior_floor == 3.0
+    # a fit without the clothing step is a bare fit throughout
+    plain = FitOptions(clothing=False)
+    assert beta_prior_gain(plain, options.label_from - 1, None) == 1.0

@@ -104,3 +104,52 @@ def test_a_person_sitting_on_a_chair_is_refused(model, sitting):
 def test_a_person_holding_a_large_object_is_refused_saying_so(model, holding):
     fit, message = _refusal(model, holding)
     assert "object at the hands" in message and "without it" in message
+
+
+# ---------------------------------------------------------------------------------------
+# A body that passes through itself (a fit swollen into a statue's drapery)
+
+
+def _two_spheres(radius=0.1, apart=0.1):
+    a = trimesh.creation.icosphere(subdivisions=4, radius=radius)
+    b = a.copy()
+    b.apply_translation([apart, 0, 0])
+    V = np.vstack([a.vertices, b.vertices])
+    F = np.vstack([a.faces, b.faces + len(a.vertices)])
+    return V, F, len(a.vertices)
+
+
+def _cap_share(radius, apart, offset):
+    """Share of the sphere of radius ``radius + offset`` inside the other sphere (a spherical cap)."""
+    big = radius + offset
+    plane = (big**2 - radius**2 + apart**2) / (2 * apart)
+    return (big - plane) / (2 * big)
+
+
+def test_self_intersection_is_the_share_of_the_surface_inside_itself():
+    from scapekit.fit.report import self_intersection
+
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=0.1)
+    assert self_intersection(sphere.vertices, sphere.faces) == 0.0
+    V, F, n = _two_spheres()
+    expected = _cap_share(0.1, 0.1, 0.004)                       # 0.24 of each sphere
+    assert self_intersection(V, F) == pytest.approx(expected, abs=0.01)
+    # apart, they do not touch; the area left out is not counted, but still tested against
+    assert self_intersection(*_two_spheres(apart=0.25)[:2]) == 0.0
+    second = np.arange(len(V)) >= n
+    assert self_intersection(V, F, exclude=second) == pytest.approx(expected, abs=0.01)
+    assert self_intersection(V, F, exclude=np.ones(len(V), bool)) == 0.0
+
+
+def test_a_body_passing_through_itself_is_not_a_person():
+    from scapekit.fit.stage import SELF_INTERSECTION_MAX, assess
+
+    stats = {"mean_mm": 2.0, "rms_mm": 2.0, "p95_mm": 4.0, "max_mm": 9.0, "scan_coverage": 1.0,
+             "body_coverage": 1.0}
+    ok = assess({**stats, "self_intersection": 0.06}, np.zeros(10), 1.0, 1.7)
+    assert ok["verdict"] == "passed"
+    bad = assess({**stats, "self_intersection": SELF_INTERSECTION_MAX + 0.1}, np.zeros(10), 1.0, 1.7)
+    assert bad["verdict"] == "not a person"
+    assert bad["reasons"] == [bad["reasons"][0]] and "passes through itself over 22%" in bad["reasons"][0]
+    # a fit saved before the statistic existed is judged as before
+    assert assess(stats, np.zeros(10), 1.0, 1.7)["verdict"] == "passed"

@@ -41,12 +41,12 @@ from ..geometry import vertex_normals
 from .correspondences import Pairs, compatible_pairs
 from .initial_pose import facing_yaws, pose_candidates, surface_centre
 from .labels import GARMENT_MM, GROW_MM, label_scan, scan_graph, signed_offsets
-from .report import fit_stats, unexplained_parts
+from .report import HAND_BONES, fit_stats, self_intersection, unexplained_parts
 from .stage import surface_offsets
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
                      sparse_weights)
 
-__all__ = ["FitOptions", "fit_points"]
+__all__ = ["FitOptions", "beta_prior_gain", "fit_points"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,13 @@ class FitOptions:
     scale_into_shape: bool = True
     #: the β prior's gain relaxes from 100 by half each round down to this
     prior_floor: float = 1.0
+    #: ... or down to this once garments or hair cover more than :data:`CLOTHED_SHARE` of the
+    #: scan: under cloth the data bound the body from outside only, and where they cannot tell
+    #: shapes apart (a straight leg in trousers: where its knee is; a body in drapery) the
+    #: prior decides. Measured on the clothed bench (seeds 0-2): joints 10.8-11.1 -> 10.2-10.6 mm
+    #: mean, the clothed T-pose character's knees 22-34 -> 17-24 mm; on bare scans a floor of
+    #: 3 loosened the fit (1.23 -> 1.29 mm), so they keep ``prior_floor``.
+    clothed_prior_floor: float = 3.0
     #: log-scale prior of the rounds after that (the starts use ``weights.scale``)
     rounds_scale_sigma: float = 0.015
     #: body points may go this far (metres) below the scan's lowest point, no farther; None:
@@ -111,6 +118,10 @@ def _pairs_arrays(pairs: Pairs, dtype):
 TIED_OVERLAP = 0.03
 #: a trial's distances are truncated at this (metres) when trials are ranked (:func:`_two_way`)
 TRIAL_CAP = 0.05
+#: a fit whose garment and hair labels cover more than this share of the scan is fitted as
+#: clothed (``FitOptions.clothed_prior_floor``); a bare scan's stray labels stay below it
+#: (at most 0.05 % on the bare bench)
+CLOTHED_SHARE = 0.01
 
 
 def _two_way(fitter, v, cap=TRIAL_CAP):
@@ -269,6 +280,19 @@ class _Fitter:
                            self.segments)
 
 
+def beta_prior_gain(options: FitOptions, round_: int, labels=None) -> float:
+    """The β prior's gain in ICP round ``round_``: from 100, halved each round as the pairs
+    settle, down to ``options.prior_floor`` on a bare scan and to
+    ``options.clothed_prior_floor`` once garment and hair ``labels`` (0 skin) cover more than
+    :data:`CLOTHED_SHARE` of it — and until the first labelling, when it is not known yet (a
+    statue in drapery whose prior relaxed to the bare floor before its first labels had swollen
+    into the cloth by then, its legs merged)."""
+    clothed = labels is not None and np.mean(np.asarray(labels) > 0) > CLOTHED_SHARE
+    unlabelled = options.clothing and round_ < options.label_from
+    floor = options.clothed_prior_floor if clothed or unlabelled else options.prior_floor
+    return max(floor, 100.0 * 0.5 ** round_)
+
+
 def _score(pairs: Pairs):
     """Mean robust pair distance (mm) and the share of compatible pairs."""
     ok = pairs.weight > 0
@@ -393,11 +417,11 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
                             "hair": float(np.mean(labels == 2))})
         # coarse to fine: a stiff skeleton first, so the body turns and scales as a whole
         params, pairs = fitter.pose_round(params, stiffness=min(1.0, 0.4 + 0.15 * round_), deflate=deflate)
-        gain = max(options.prior_floor, 100.0 * 0.5 ** round_)   # the β prior relaxes as the pairs settle
+        gain = beta_prior_gain(options, round_, fitter.labels)
         params = fitter.shape_round(params, pairs, prior_gain=gain, damping=options.shape_damping)
         score, share = _score(pairs)
         history.append({"stage": "fit", "round": round_, "mean_pair_mm": score, "compatible": share,
-                        "scale": float(np.exp(params["log_scale"]))})
+                        "scale": float(np.exp(params["log_scale"])), "prior_gain": gain})
         step(f"round {round_ + 1:2d}: {score:.2f} mm mean pair distance, "
              f"{100 * share:.0f}% pairs compatible")
         stalled = stalled + 1 if previous - score < options.tolerance_mm else 0
@@ -469,6 +493,8 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
         labels = label_scan(points, offsets, nearest, model.weights, names, faces=faces,
                             garment_mm=options.garment_mm, grow_mm=options.grow_mm)
     stats, explained = fit_stats(residuals, offsets, labels, vertices, model.faces, points, tree, nearest, normals)
+    hands = np.asarray(model.weights)[:, [i for i, b in enumerate(names) if b.startswith(HAND_BONES)]].sum(axis=1) > 0.5
+    stats["self_intersection"] = self_intersection(vertices, model.faces, exclude=hands)
     full_pose = np.zeros((model.n_joints, 3))
     full_pose[np.asarray(pose_index)] = np.asarray(params["pose"])
     from scipy.spatial.transform import Rotation

@@ -7,11 +7,54 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import vertex_normals
+from ..geometry import vertex_areas, vertex_normals
 from .labels import scan_graph
 from .stage import CLOTH_MAX
 
-__all__ = ["fit_stats", "level_surface", "unexplained_parts"]
+__all__ = ["fit_stats", "level_surface", "self_intersection", "unexplained_parts"]
+
+#: the bones whose skin :func:`self_intersection` leaves out: a hand resting on a hip or a
+#: thigh sinks into it a little in any fit, and its fingers have much of the surface's detail
+HAND_BONES = ("hand", "index", "middle", "ring", "pinky", "thumb")
+
+
+def self_intersection(vertices, faces, exclude=None, *, offset=0.004):
+    """The share of a closed surface's area that lies inside the surface itself.
+
+    Each vertex is tested a little outside itself (``offset`` metres along its normal): on
+    a surface that does not pass through itself that point is outside (winding number 0);
+    on a limb sunk into another part it is inside (1). libigl's fast winding number
+    (Barill et al. 2018) answers all vertices at once (0.06 s for the 13,380-vertex body).
+
+    Why: a fit that swells into drapery can match a statue's skin while its legs merge into
+    one balloon and an arm sinks into the chest — no distance or β bound says so, but the
+    body crossing itself does. Measured with the hands left out (``exclude``): 0.2 % on the
+    mean body and the bare bench, at most 6 % on the clothed bench (hands on the thighs), 25-29 %
+    on the two Maria statue fits.
+
+    Parameters
+    ----------
+    vertices : (n_verts, 3) float array
+    faces : (n_faces, 3) int array
+    exclude : (n_verts,) bool array, optional
+        Vertices whose area is not counted (they are still part of the surface tested against).
+
+    Returns
+    -------
+    float
+        Area share in [0, 1] of the counted vertices (one third of each adjacent triangle's area).
+    """
+    import igl
+
+    V = np.ascontiguousarray(vertices, dtype=np.float64)
+    F = np.ascontiguousarray(faces, dtype=np.int64)
+    outside = V + offset * vertex_normals(V, F)
+    inside = igl.fast_winding_number(V, F, outside) > 0.5
+    area = vertex_areas(V, F)
+    if exclude is not None:
+        area = np.where(np.asarray(exclude, dtype=bool), 0.0, area)
+    total = float(area.sum())
+    return float(area[inside].sum() / total) if total > 0 else 0.0
 
 
 def unexplained_parts(points, faces, explained, joints, bone_names, *, min_share=0.03):

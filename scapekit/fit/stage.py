@@ -18,6 +18,10 @@ __all__ = ["Fit", "surface_distances", "surface_offsets", "assess", "VERDICTS"]
 VERDICTS = ("passed", "passed with clothing", "partial scan", "not a person")
 #: Farthest a garment lies outside the body (metres): a skirt's hem, a loose coat.
 CLOTH_MAX = 0.15
+#: Most of its surface (a share, hands left out) a fitted body may have inside itself: hands on
+#: the thighs reach 6 %, a body swollen into a statue's drapery 25 % and more
+#: (:func:`scapekit.fit.report.self_intersection`).
+SELF_INTERSECTION_MAX = 0.12
 
 
 def surface_distances(points, vertices, faces):
@@ -194,7 +198,9 @@ def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=())
       alone, a bust);
     * ``"not a person"``: the body cannot explain the scan (a chair, a sphere: large
       distances where the scan is skin, scan far from the body beyond any clothing), the shape
-      is far outside the database (RMS β > 2.5σ or any |β_c| > 8σ), the skeleton's proportions
+      is far outside the database (RMS β > 2.5σ or any |β_c| > 8σ), the fitted body passes
+      through itself (``stats["self_intersection"]`` above :data:`SELF_INTERSECTION_MAX`:
+      limbs merged into each other, into drapery), the skeleton's proportions
       are outside the database's range (``skeleton``: :func:`scapekit.fit.skeleton.skeleton_report`
       — an impossible skeleton whose surface matches still fails), or the scale or height is
       implausible.
@@ -243,6 +249,11 @@ def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=())
     if rms > 2.5 or np.max(np.abs(betas)) > 8.0:
         reasons.append(f"shape far outside the body database (RMS β {rms:.1f}σ, max "
                        f"{np.max(np.abs(betas)):.1f}σ)")
+    crossing = stats.get("self_intersection")
+    if crossing is not None and crossing > SELF_INTERSECTION_MAX:
+        reasons.append(f"the fitted body passes through itself over {100 * crossing:.0f}% of its surface (legs "
+                       "merged into one, an arm sunk into the trunk): the body model does not explain this pose or "
+                       "this drapery")
     if skeleton and skeleton.get("implausible"):
         reasons.append("anatomically impossible skeleton, its proportions outside the body database: "
                        + ", ".join(skeleton["implausible"]))
