@@ -98,7 +98,7 @@ class FitOptions:
     #: ... or down to this once garments or hair cover more than :data:`CLOTHED_SHARE` of the
     #: scan: under cloth the data bound the body from outside only, and where they cannot tell
     #: shapes apart (a straight leg in trousers: where its knee is; a body in drapery) the
-    #: prior decides. Measured on the clothed bench (seeds 0-2): joints 10.8-11.1 -> 10.2-10.6 mm
+    #: prior decides. Measured on the clothed bench (seeds 0-2): joints 10.8-11.1 -> 10.3-10.6 mm
     #: mean, the clothed T-pose character's knees 22-34 -> 17-24 mm; on bare scans a floor of
     #: 3 loosened the fit (1.23 -> 1.29 mm), so they keep ``prior_floor``.
     clothed_prior_floor: float = 3.0
@@ -284,9 +284,9 @@ def beta_prior_gain(options: FitOptions, round_: int, labels=None) -> float:
     """The β prior's gain in ICP round ``round_``: from 100, halved each round as the pairs
     settle, down to ``options.prior_floor`` on a bare scan and to
     ``options.clothed_prior_floor`` once garment and hair ``labels`` (0 skin) cover more than
-    :data:`CLOTHED_SHARE` of it — and until the first labelling, when it is not known yet (a
-    statue in drapery whose prior relaxed to the bare floor before its first labels had swollen
-    into the cloth by then, its legs merged)."""
+    :data:`CLOTHED_SHARE` of it — and the clothed floor until the first labelling, when nobody
+    knows yet (with the bare floor in those rounds a statue's body had swollen into her drapery
+    by the first labels: Maria.glb fitted at 40.8 mm against 19.2)."""
     clothed = labels is not None and np.mean(np.asarray(labels) > 0) > CLOTHED_SHARE
     unlabelled = options.clothing and round_ < options.label_from
     floor = options.clothed_prior_floor if clothed or unlabelled else options.prior_floor
@@ -493,7 +493,8 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
         labels = label_scan(points, offsets, nearest, model.weights, names, faces=faces,
                             garment_mm=options.garment_mm, grow_mm=options.grow_mm)
     stats, explained = fit_stats(residuals, offsets, labels, vertices, model.faces, points, tree, nearest, normals)
-    hands = np.asarray(model.weights)[:, [i for i, b in enumerate(names) if b.startswith(HAND_BONES)]].sum(axis=1) > 0.5
+    hand_bones = [i for i, b in enumerate(names) if b.startswith(HAND_BONES)]
+    hands = np.asarray(model.weights)[:, hand_bones].sum(axis=1) > 0.5
     stats["self_intersection"] = self_intersection(vertices, model.faces, exclude=hands)
     full_pose = np.zeros((model.n_joints, 3))
     full_pose[np.asarray(pose_index)] = np.asarray(params["pose"])
