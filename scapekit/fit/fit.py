@@ -40,8 +40,8 @@ from .._progress import as_progress, steps
 from ..geometry import vertex_normals
 from .correspondences import Pairs, compatible_pairs
 from .initial_pose import facing_yaws, pose_candidates, surface_centre
-from .labels import GARMENT_MM, GROW_MM, label_scan, scan_graph, signed_offsets
-from .report import HAND_BONES, fit_stats, self_intersection, unexplained_parts
+from .labels import GARMENT_MM, GROW_MM, HAND_BONES, label_scan, scan_graph, signed_offsets
+from .report import fit_stats, self_intersection, unexplained_parts
 from .stage import surface_offsets
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
                      sparse_weights)

@@ -13,10 +13,6 @@ from .stage import CLOTH_MAX
 
 __all__ = ["fit_stats", "level_surface", "self_intersection", "unexplained_parts"]
 
-#: the bones whose skin :func:`self_intersection` leaves out: a hand resting on a hip or a
-#: thigh sinks into it a little in any fit, and its fingers have much of the surface's detail
-HAND_BONES = ("hand", "index", "middle", "ring", "pinky", "thumb")
-
 
 def self_intersection(vertices, faces, exclude=None, *, offset=0.004):
     """The share of a closed surface's area that lies inside the surface itself.
@@ -28,9 +24,11 @@ def self_intersection(vertices, faces, exclude=None, *, offset=0.004):
 
     Why: a fit that swells into drapery can match a statue's skin while its legs merge into
     one balloon and an arm sinks into the chest — no distance or β bound says so, but the
-    body crossing itself does. Measured with the hands left out (``exclude``): 0.2 % on the
-    mean body and the bare bench, at most 6 % on the clothed bench (hands on the thighs), 25-29 %
-    on the two Maria statue fits.
+    body crossing itself does. :func:`~scapekit.fit.fit_scan` leaves the hands out (``exclude``:
+    the skin of :data:`~scapekit.fit.labels.HAND_BONES`), since a hand resting on a hip or a
+    thigh sinks into it a little in any fit and its fingers hold much of the surface's detail.
+    Measured so: 0.2 % on the mean body and the bare bench, at most 6 % on the clothed bench
+    (hands on the thighs), 25-29 % on the two Maria statue fits.
 
     Parameters
     ----------
