@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from scapekit.fit import compatible_pairs
+from scapekit.fit import FitOptions, compatible_pairs
 from scapekit.fit.initial_pose import pose_candidates
 from scapekit.fit.labels import GARMENT, HAIR, SKIN, describe_garments, label_scan, signed_offsets
 from scapekit.fit.skeleton import database_ranges, ratio_index, skeleton_report
@@ -277,7 +277,6 @@ def test_verdicts():
 
 
 def test_the_beta_prior_relaxes_less_under_clothing():
-    from scapekit.fit import FitOptions
     from scapekit.fit.fit import CLOTHED_SHARE, beta_prior_gain
 
     options = FitOptions()
@@ -296,3 +295,31 @@ def test_the_beta_prior_relaxes_less_under_clothing():
     # a fit without the clothing step is a bare fit throughout
     plain = FitOptions(clothing=False)
     assert beta_prior_gain(plain, options.label_from - 1, None) == 1.0
+
+
+def test_the_rounds_do_not_stop_until_two_rounds_after_the_cost_changed():
+    from scapekit.fit.fit import may_stop
+
+    options = FitOptions()
+    stalled = dict(stalled=2, score=1.0)
+    assert may_stop(options, 9, since=-10, **stalled)
+    # the prior dropped to its floor (or new labels came) at round 8: rounds 9 and 10 must run
+    assert not may_stop(options, 9, since=8, **stalled)
+    assert may_stop(options, 10, since=8, **stalled)
+    assert not may_stop(options, 5, since=-10, **stalled)                    # min_rounds
+    assert not may_stop(options, 12, since=-10, stalled=1, score=1.0)       # still improving
+    assert not may_stop(options, 12, since=-10, stalled=2, score=9.0)       # not converged
+
+
+def test_a_bare_fit_runs_two_rounds_past_its_last_prior_change(model):
+    """Every stop in a fit's history comes two rounds or more after the β prior's gain last
+    changed (the gain is recorded per round)."""
+    from scapekit.fit import fit_points
+    from scapekit.geometry import vertex_normals
+
+    points = np.asarray(model.body())
+    options = FitOptions(max_rounds=12, min_rounds=2, label_from=3, hypotheses=("rest",), legs_apart=False)
+    _, history, info = fit_points(model, points, vertex_normals(points, np.asarray(model.faces)), options=options)
+    gains = [h["prior_gain"] for h in history if h["stage"] == "fit"]
+    changed = max(i for i in range(len(gains)) if i == 0 or gains[i] != gains[i - 1])
+    assert info["rounds"] == options.max_rounds or info["rounds"] - 1 >= changed + 2

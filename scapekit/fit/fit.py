@@ -46,7 +46,7 @@ from .stage import surface_offsets
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
                      sparse_weights)
 
-__all__ = ["FitOptions", "beta_prior_gain", "fit_points"]
+__all__ = ["FitOptions", "beta_prior_gain", "fit_points", "may_stop"]
 
 
 @dataclass(frozen=True)
@@ -293,6 +293,18 @@ def beta_prior_gain(options: FitOptions, round_: int, labels=None) -> float:
     return max(floor, 100.0 * 0.5 ** round_)
 
 
+def may_stop(options: FitOptions, round_: int, stalled: int, score: float, since: int) -> bool:
+    """Whether the ICP rounds may stop after round ``round_``: at least ``options.min_rounds``
+    run, the mean pair distance ``score`` (mm) has stalled for two rounds (``stalled``) below
+    ``options.converged_mm``, and two rounds have passed ``since`` the cost last changed — new
+    labels, or a new β prior gain (:func:`beta_prior_gain`). Without the last rule a bare scan
+    whose prior dropped to its floor at the first labels (round 8) could stop one round later,
+    before β had used it: on the bare bench mild-4 stopped so after 10 rounds at 1.62 mm (skin
+    weights 0.048 ½L1); with this rule it runs 18, to 1.23 mm and 0.018."""
+    return (round_ + 1 >= options.min_rounds and stalled >= 2 and score < options.converged_mm
+            and round_ >= since + 2)
+
+
 def _score(pairs: Pairs):
     """Mean robust pair distance (mm) and the share of compatible pairs."""
     ok = pairs.weight > 0
@@ -401,6 +413,7 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
     previous = np.inf
     stalled = 0
     relabelled = -10
+    settled, last_gain = -10, None
     deflating = 0
     for round_ in range(options.max_rounds):
         deflate = deflating > 0
@@ -418,6 +431,8 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
         # coarse to fine: a stiff skeleton first, so the body turns and scales as a whole
         params, pairs = fitter.pose_round(params, stiffness=min(1.0, 0.4 + 0.15 * round_), deflate=deflate)
         gain = beta_prior_gain(options, round_, fitter.labels)
+        if gain != last_gain:
+            settled, last_gain = round_, gain
         params = fitter.shape_round(params, pairs, prior_gain=gain, damping=options.shape_damping)
         score, share = _score(pairs)
         history.append({"stage": "fit", "round": round_, "mean_pair_mm": score, "compatible": share,
@@ -426,8 +441,7 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
              f"{100 * share:.0f}% pairs compatible")
         stalled = stalled + 1 if previous - score < options.tolerance_mm else 0
         previous = min(previous, score)
-        if (round_ + 1 >= options.min_rounds and stalled >= 2 and score < options.converged_mm
-                and round_ >= relabelled + 2):
+        if may_stop(options, round_, stalled, score, since=max(relabelled, settled)):
             break
     info = {"yaw_deg": float(np.degrees(yaw)), "arms": arms, "pose_bones": fitter.pose_bones,
             "hypothesis_s": hypothesis_s, "fit_s": time.perf_counter() - tic - hypothesis_s,
