@@ -39,6 +39,24 @@ def test_compatible_pairs_reject_back_facing_points():
     assert np.all((pairs.weight > 0) <= (pairs.distance < 0.15))
 
 
+def test_pairs_drawn_by_density_follow_it():
+    """With a density the draw favours points in proportion to it: a half of the points
+    carrying 9 parts of 10 of the weight gives ~90 % of a small draw."""
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(-0.5, 0.5, (4000, 2))
+    sheet, up = np.c_[xy, np.zeros(4000)], np.tile([0, 0, 1.0], (4000, 1))
+    density = np.where(xy[:, 0] > 0, 9.0, 1.0)
+    heavy = []
+    for _ in range(20):
+        pairs = compatible_pairs(sheet, up, sheet, up, rng, n_model=200, n_scan=200, fraction=0.05,
+                                 model_density=density, scan_density=density)
+        heavy.append(np.mean(xy[pairs.model_index[:200], 0] > 0))
+        assert len(np.unique(pairs.model_index[:200])) == 200      # without replacement
+    assert abs(np.mean(heavy) - 0.9) < 0.03
+    uniform = compatible_pairs(sheet, up, sheet, up, rng, n_model=2000, n_scan=200, fraction=0.5)
+    assert abs(np.mean(xy[uniform.model_index[:2000], 0] > 0) - 0.5) < 0.05
+
+
 def test_pose_residual_gradients_match_finite_differences(model, jm, pose_index):
     rng = np.random.default_rng(1)
     params = initial_params(jm, len(pose_index), dtype=jnp.float64)

@@ -279,7 +279,7 @@ def test_verdicts():
 def test_the_beta_prior_relaxes_less_under_clothing():
     from scapekit.fit.fit import CLOTHED_SHARE, beta_prior_gain
 
-    options = FitOptions()
+    options = FitOptions(label_from=8)  # labels late enough for the gain to reach a floor first
     bare, clothed = np.zeros(1000, np.int8), np.zeros(1000, np.int8)
     clothed[: int(3 * CLOTHED_SHARE * 1000)] = 1                 # 3 % garment
     stray = np.zeros(1000, np.int8)
@@ -293,7 +293,7 @@ def test_the_beta_prior_relaxes_less_under_clothing():
     assert beta_prior_gain(options, late, bare) == beta_prior_gain(options, late, stray) == 1.0
     assert beta_prior_gain(options, late, clothed) == options.clothed_prior_floor == 3.0
     # a fit without the clothing step is a bare fit throughout
-    plain = FitOptions(clothing=False)
+    plain = FitOptions(clothing=False, label_from=8)
     assert beta_prior_gain(plain, options.label_from - 1, None) == 1.0
 
 

@@ -6,7 +6,8 @@ scan (model points with nothing near) and extra geometry (clothing, a plinth: sc
 from any body part) cannot drag the fit alone. A pair is *compatible* when the two surface
 normals agree within ``max_angle`` (front and back of a thin limb never pair). As in Masuda
 et al. 1996 (the paper's choice), only a random tenth of the points is used each round, which
-keeps the solve cheap and helps it out of local minima. Outliers are down-weighted with a
+keeps the solve cheap and helps it out of local minima; the tenth is drawn in proportion to
+each point's surface area when a density is given (a template's vertices crowd on its face). Outliers are down-weighted with a
 Cauchy weight on the pair distance, scaled by a robust (median-based) estimate of the spread.
 
 Under clothing the weight is asymmetric (the body is inside or on the clothed surface: Bălan
@@ -66,10 +67,18 @@ class Pairs:
     offset: np.ndarray | None = None
 
 
-def _sample(rng, n_points, n_wanted, fraction):
-    """A random ``fraction`` of point indices, resampled to exactly ``n_wanted``."""
-    take = max(1, int(round(fraction * n_points)))
-    chosen = rng.choice(n_points, size=min(take, n_points), replace=False)
+def _sample(rng, n_points, n_wanted, fraction, density=None):
+    """A random ``fraction`` of point indices, resampled to exactly ``n_wanted``; with a
+    ``density`` (a non-negative weight per point, such as its surface area) the draw without
+    replacement favours points in proportion to it (Efraimidis & Spirakis 2006: the largest
+    keys u^(1/w))."""
+    take = min(max(1, int(round(fraction * n_points))), n_points)
+    if density is None:
+        chosen = rng.choice(n_points, size=take, replace=False)
+    else:
+        keys = np.log(rng.random(n_points)) / np.maximum(density, 1e-300)
+        chosen = np.argpartition(-keys, take - 1)[:take]
+        chosen = chosen[rng.permutation(take)]
     if len(chosen) >= n_wanted:
         return chosen[:n_wanted], np.ones(n_wanted, dtype=bool)
     pad = n_wanted - len(chosen)
@@ -79,7 +88,8 @@ def _sample(rng, n_points, n_wanted, fraction):
 def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, rng, *,
                      scan_tree: cKDTree | None = None, n_model=1536, n_scan=4096,
                      fraction=0.1, max_angle=60.0, max_distance=0.15, robust_scale=None,
-                     scan_labels=None, cloth_weight=0.2, cloth_scale=0.008, floor=None) -> Pairs:
+                     scan_labels=None, cloth_weight=0.2, cloth_scale=0.008, floor=None,
+                     model_density=None, scan_density=None) -> Pairs:
     """Nearest compatible pairs in both directions, a random ``fraction`` of each side.
 
     Parameters
@@ -113,6 +123,10 @@ def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, r
         beneath it is paired with the floor plane instead (point-to-plane, full weight), so
         feet cannot sink where there is no scan to pair them with (a shoe's sole, a cropped
         one).
+    model_density, scan_density : (n_verts,) / (n_scan_verts,) float arrays, optional
+        Sampling weight of each point (its surface area: pairs spread over the surface rather
+        than over the vertices, which crowd on a template's face and hands); None draws
+        every point alike.
 
     Returns
     -------
@@ -122,7 +136,7 @@ def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, r
     cos_max = np.cos(np.radians(max_angle))
 
     # model -> scan
-    m_idx, m_valid = _sample(rng, len(model_vertices), n_model, fraction)
+    m_idx, m_valid = _sample(rng, len(model_vertices), n_model, fraction, model_density)
     d_ms, s_near = scan_tree.query(model_vertices[m_idx])
     target_ms = scan_points[s_near]
     normal_ms = scan_normals[s_near] if scan_normals is not None else model_normals[m_idx]
@@ -138,7 +152,7 @@ def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, r
         ok_ms |= sunk
 
     # scan -> model
-    s_idx, s_valid = _sample(rng, len(scan_points), n_scan, fraction)
+    s_idx, s_valid = _sample(rng, len(scan_points), n_scan, fraction, scan_density)
     model_tree = cKDTree(model_vertices)
     d_sm, m_near = model_tree.query(scan_points[s_idx])
     ok_sm = s_valid & (d_sm < max_distance)

@@ -15,7 +15,8 @@ a loaded :class:`~scapekit.scan.Scan` and records the scan↔model transform. St
    pairs agree best wins. Every start is the mean shape at scale 1, centred on the scan by
    surface (:func:`surface_centre`). This replaces the paper's skeleton extraction with cues
    measured on every benchmark scan.
-2. **ICP rounds.** Nearest compatible pairs in both directions (random tenth, robust weights),
+2. **ICP rounds.** Nearest compatible pairs in both directions (a random tenth, drawn by surface
+   area, robust weights),
    then the pose step and the shape step of eq. 5 in alternation, until the mean pair
    distance stops improving or the round limit is hit. Each round is recorded.
 3. **Under clothing.** From round ``label_from`` on, every ``label_every`` rounds, each scan
@@ -37,7 +38,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .._progress import as_progress, steps
-from ..geometry import vertex_normals
+from ..geometry import vertex_areas, vertex_normals
 from .correspondences import Pairs, compatible_pairs
 from .initial_pose import facing_yaws, pose_candidates, surface_centre
 from .labels import GARMENT_MM, GROW_MM, HAND_BONES, label_scan, scan_graph, signed_offsets
@@ -65,6 +66,12 @@ class FitOptions:
     fraction: float = 0.1
     n_model_pairs: int = 1024
     n_scan_pairs: int = 2048
+    #: how ICP draws its points: ``"area"``, each vertex in proportion to its surface area,
+    #: on both sides; ``"vertex"``, every vertex alike. The template crowds a third of its
+    #: vertices on the head, so a draw by vertex fits β to the face first, and what β does to
+    #: the legs follows: on a stylised T-posed character the knees landed 25-35 mm from its
+    #: own over seeds 0-2, by area 18-22 mm (``bench/bench_clothed.py``)
+    pair_density: str = "area"
     max_angle: float = 60.0
     pose_steps: int = 2
     shape_damping: float = 20.0
@@ -77,7 +84,10 @@ class FitOptions:
     legs_apart: bool = True
     #: label scan vertices skin / garment / hair and fit garments asymmetrically
     clothing: bool = True
-    label_from: int = 8
+    #: the first labelling's round: with pairs by area and the first labels at round 8 the
+    #: body had swollen into a loose shirt before it was found (shirt-trousers-a45: no cloth
+    #: found, ½L1 0.040 -> 0.080)
+    label_from: int = 4
     label_every: int = 3
     #: a scan vertex farther outside the body than this (mm) is cloth, and one farther than
     #: ``grow_mm`` in a region holding such cloth (:func:`~scapekit.fit.labels.label_scan`)
@@ -190,6 +200,13 @@ class _Fitter:
         top, sole = int(np.argmax(mean[:, 1])), int(np.argmin(mean[:, 1]))
         basis = np.asarray(model.basis)
         self.stature = (float(mean[top, 1] - mean[sole, 1]), basis[:, top, 1] - basis[:, sole, 1])
+        self.model_density = self.scan_density = None
+        if options.pair_density == "area":  # (a point cloud's points are drawn alike)
+            self.model_density = vertex_areas(mean, self.faces)
+            if faces is not None:
+                self.scan_density = vertex_areas(self.points, faces)
+        elif options.pair_density != "vertex":
+            raise ValueError(f"pair_density {options.pair_density!r}: use 'vertex' or 'area'")
         self.segments = None
         if options.segment_prior:
             from .skeleton import database_ranges
@@ -213,7 +230,7 @@ class _Fitter:
             n_scan=self.options.n_scan_pairs, fraction=fraction or self.options.fraction,
             max_angle=self.options.max_angle, scan_labels=self.labels,
             cloth_weight=0.0 if deflate else self.options.cloth_weight, cloth_scale=self.options.cloth_scale,
-            floor=self.floor,
+            floor=self.floor, model_density=self.model_density, scan_density=self.scan_density,
         )
 
     @property
