@@ -7,8 +7,9 @@ from any body part) cannot drag the fit alone. A pair is *compatible* when the t
 normals agree within ``max_angle`` (front and back of a thin limb never pair). As in Masuda
 et al. 1996 (the paper's choice), only a random tenth of the points is used each round, which
 keeps the solve cheap and helps it out of local minima; the tenth is drawn in proportion to
-each point's surface area when a density is given (a template's vertices crowd on its face). Outliers are down-weighted with a
-Cauchy weight on the pair distance, scaled by a robust (median-based) estimate of the spread.
+each point's surface area when a density is given (a template's vertices crowd on its face).
+Outliers are down-weighted with a Cauchy weight on the pair distance, scaled by a robust
+(median-based) estimate of the spread.
 
 Under clothing the weight is asymmetric (the body is inside or on the clothed surface: Bălan
 & Black 2008; Zhang et al. 2017, BUFF). Where the scan vertex of a pair is labelled garment or

@@ -303,7 +303,8 @@ def beta_prior_gain(options: FitOptions, round_: int, labels=None) -> float:
     ``options.clothed_prior_floor`` once garment and hair ``labels`` (0 skin) cover more than
     :data:`CLOTHED_SHARE` of it — and the clothed floor until the first labelling, when nobody
     knows yet (with the bare floor in those rounds a statue's body had swollen into her drapery
-    by the first labels: Maria.glb fitted at 40.8 mm against 19.2)."""
+    by the first labels: Maria.glb fitted at 40.8 mm against 19.2, with the first labels at
+    round 8; from round 4, the default, the halving gain is still above both floors by then)."""
     clothed = labels is not None and np.mean(np.asarray(labels) > 0) > CLOTHED_SHARE
     unlabelled = options.clothing and round_ < options.label_from
     floor = options.clothed_prior_floor if clothed or unlabelled else options.prior_floor
