@@ -41,7 +41,7 @@ from .._progress import as_progress, steps
 from ..geometry import vertex_areas, vertex_normals
 from .correspondences import Pairs, compatible_pairs
 from .initial_pose import facing_yaws, pose_candidates, surface_centre
-from .labels import GARMENT_MM, GROW_MM, HAND_BONES, label_scan, scan_graph, signed_offsets
+from .labels import GARMENT_MM, GROW_MM, hand_weight, label_scan, scan_graph, signed_offsets
 from .report import fit_stats, self_intersection, unexplained_parts
 from .stage import surface_offsets
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
@@ -525,8 +525,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
         labels = label_scan(points, offsets, nearest, model.weights, names, faces=faces,
                             garment_mm=options.garment_mm, grow_mm=options.grow_mm)
     stats, explained = fit_stats(residuals, offsets, labels, vertices, model.faces, points, tree, nearest, normals)
-    hand_bones = [i for i, b in enumerate(names) if b.startswith(HAND_BONES)]
-    hands = np.asarray(model.weights)[:, hand_bones].sum(axis=1) > 0.5
+    hands = hand_weight(model.weights, names) > 0.5
     stats["self_intersection"] = self_intersection(vertices, model.faces, exclude=hands)
     full_pose = np.zeros((model.n_joints, 3))
     full_pose[np.asarray(pose_index)] = np.asarray(params["pose"])

@@ -63,6 +63,12 @@ MISFIT_BONES = ("head",)
 HAND_BONES = ("hand", "thumb", "index", "middle", "ring", "pinky")
 
 
+def hand_weight(weights, bone_names):
+    """Each row's skin weight on the :data:`HAND_BONES` (0 where the skeleton has none)."""
+    hands = [i for i, b in enumerate(bone_names) if b.startswith(HAND_BONES)]
+    return np.asarray(weights)[:, hands].sum(axis=1)
+
+
 def signed_offsets(points, model_vertices, model_normals, tree=None):
     """Signed distance of each point to the body, positive outside, and its nearest body vertex.
 
@@ -206,10 +212,8 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
         cloth = np.zeros(n, bool)
         cloth[np.flatnonzero(wide)[seeded[comp]]] = True
     cloth = ~_absorb_small(~cloth, A, min_size)
-    names = list(bone_names)
-    hands = [i for i, b in enumerate(names) if b.startswith(HAND_BONES)]
-    if hands:  # fingers are not posed by the fit: a hand off its fit is no glove
-        cloth &= w[:, hands].sum(axis=1) < 0.5
+    # fingers are not posed by the fit: a hand off its fit is no glove
+    cloth &= hand_weight(w, bone_names) < 0.5
     # a separate piece of the scan (a skirt, a shoe, a hair curtain) mostly of cloth is all cloth
     n_comp, comp = connected_components(A, directed=False)
     if n_comp > 1:
