@@ -262,6 +262,31 @@ def test_starting_poses_raise_the_arms_and_part_the_legs(model, jm):
         assert abs(out - 12.0) < 1.5
 
 
+def test_statue_starts_put_one_hand_at_the_face_and_the_other_across(model, jm):
+    names = list(model.bone_names)
+    bones = pose_bones(names)
+    poses = pose_candidates(model, bones, names=("rest", "face-l", "face-r"))
+    assert {"face-l", "face-r", "rest+legs"} <= set(poses) and "face-l+legs" not in poses
+    pose_index = jnp.asarray([names.index(b) for b, _ in bones])
+    rest = model.joints()
+    head = rest[names.index("head")]
+    hands = {}
+    for name in ("face-l", "face-r"):
+        params = initial_params(jm, len(bones), pose=poses[name], dtype=jnp.float64)
+        joints = np.asarray(posed_model(jm, pose_index, params)[1])
+        hands[name] = {side: joints[names.index(f"hand_{side}")] for side in "lr"}
+        up, other = ("l", "r") if name == "face-l" else ("r", "l")
+        # the raised wrist under the chin, in front of the face (model +Z is forward)
+        assert np.linalg.norm(hands[name][up] - (head + [0.0, -0.09, 0.09])) < 0.05
+        # the other wrist across the body: past the midline, in front of the far hip, below the chest
+        hip = rest[names.index(f"thigh_{up}")]
+        assert np.sign(hands[name][other][0]) == np.sign(hip[0]) and abs(hands[name][other][0]) > 0.05
+        assert hands[name][other][2] > hip[2] + 0.03 and hands[name][other][1] < hip[1] + 0.25
+    mirror = np.array([-1.0, 1.0, 1.0])
+    for side, other in (("l", "r"), ("r", "l")):
+        assert np.allclose(hands["face-l"][side] * mirror, hands["face-r"][other], atol=0.01)
+
+
 def test_verdicts():
     assert assess(_stats(), np.zeros(10), 1.0, 1.7)["verdict"] == "passed"
     clothed = assess(_stats(skin_mean_mm=1.5, explained_coverage=0.99, covered_body=0.97), np.zeros(10), 1.0, 1.7,

@@ -9,7 +9,8 @@ a loaded :class:`~scapekit.scan.Scan` and records the scan↔model transform. St
    point forward, settle it (:func:`facing_yaws`). The arms may hang, touch the thighs or
    the hips, or spread anywhere up to a T; the legs may stand apart: a set of starting poses
    (:func:`pose_candidates`: arms at 20–90° from the vertical, the template's A-pose, hands
-   on the hips; legs together or apart) is ranked by how well each, on the mean body scaled
+   on the hips, one hand at the face and the other arm across the body; legs together or
+   apart) is ranked by how well each, on the mean body scaled
    to the scan's height, overlaps the scan (a truncated two-way nearest-point distance,
    :func:`_overlap`), and the best one or two per facing get a few stiff rounds; the one whose
    pairs agree best wins. Every start is the mean shape at scale 1, centred on the scan by
@@ -79,7 +80,7 @@ class FitOptions:
     weights: FitWeights = field(default_factory=FitWeights)
     #: starting poses ranked by overlap (:func:`pose_candidates`); ``("rest", "t-pose")``
     #: restricts them to those two.
-    hypotheses: tuple[str, ...] = ("rest", "t-pose", "a10", "a25", "a60", "a75", "hands-hips")
+    hypotheses: tuple[str, ...] = ("rest", "t-pose", "a10", "a25", "a60", "a75", "hands-hips", "face-l", "face-r")
     #: try the legs apart too (each arm pose with the thighs 12° out)
     legs_apart: bool = True
     #: label scan vertices skin / garment / hair and fit garments asymmetrically

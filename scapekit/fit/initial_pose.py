@@ -4,7 +4,8 @@ The scan arrives upright, soles on y = 0. Its shoulder line gives the yaw up to 
 (:func:`shoulder_yaws`), the feet settle that (:func:`facing_yaws`); the span along the
 shoulder line tells hanging arms from a T (:func:`arm_hypotheses`), and
 :func:`pose_candidates` builds the arm and leg poses that the fit ranks by overlap (arms
-20–90° from the vertical, hands on the hips, legs apart). :func:`surface_centre` centres a
+20–90° from the vertical, hands on the hips, one hand at the face and the other arm across
+the body, legs apart). :func:`surface_centre` centres a
 body on a scan independently of how densely each is sampled.
 """
 
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["HANDS_ON_HIPS", "arm_hypotheses", "facing_yaws", "pose_candidates", "shoulder_yaws",
+__all__ = ["HANDS_ON_HIPS", "HAND_AT_FACE", "ARM_ACROSS", "arm_hypotheses", "facing_yaws", "pose_candidates", "shoulder_yaws",
            "surface_centre"]
 
 
@@ -74,14 +75,34 @@ HANDS_ON_HIPS = {"upperarm_l": (-0.11, 1.30, 0.02), "lowerarm_l": (0.65, 0.0, 0.
                  "upperarm_r": (-0.11, -1.30, -0.02), "lowerarm_r": (0.65, 0.0, 0.0)}
 
 
-def pose_candidates(model, bones, t_pose=None, names=("rest", "t-pose", "a20", "a60", "a75", "hands-hips"),
+#: One hand at the face, the other arm across the body — a draped statue's pose (Maria, the
+#: Danish photogrammetry statue: her right hand at her chin, the left arm across her waist),
+#: which no symmetric start reaches in the trials' five stiff rounds. Left-side rotations as
+#: :data:`HANDS_ON_HIPS`, found by inverse kinematics on the template (scipy Nelder-Mead on
+#: the four angles): the wrist 9 cm below the head joint and 9 cm in front of it, the elbow
+#: kept 15 cm below the shoulder; across: the wrist in front of the other hip. The right
+#: side mirrors them (x, -y, -z), the template's rest frames being mirror images.
+HAND_AT_FACE = {"upperarm_l": (0.98, 0.51, -1.25), "lowerarm_l": (1.44, 0.0, 0.0)}
+ARM_ACROSS = {"upperarm_l": (0.34, 0.69, -1.18), "lowerarm_l": (-0.25, 0.0, 0.0)}
+
+
+def _mirrored(rotations):
+    """Left-arm rotations as their right-arm mirror images (names ``_l`` → ``_r``)."""
+    return {bone[:-1] + "r": (x, -y, -z) for bone, (x, y, z) in rotations.items()}
+
+
+def pose_candidates(model, bones, t_pose=None,
+                    names=("rest", "t-pose", "a20", "a60", "a75", "hands-hips", "face-l", "face-r"),
                     legs_apart=True):
     """Starting poses for the fit: θ of the posable bones per name.
 
     ``rest`` (the template's A-pose: upper arms ~40° from the vertical), ``t-pose`` (given, the
     model's own), ``aNN`` (both upper arms NN° from the vertical, elbows a little straighter
-    than at rest), ``hands-hips`` (:data:`HANDS_ON_HIPS`); with ``legs_apart`` each also as
-    ``"<name>+legs"``, the thighs 12° out to the sides. Rotations are built in the model's
+    than at rest), ``hands-hips`` (:data:`HANDS_ON_HIPS`), ``face-l`` / ``face-r`` (the left /
+    right hand at the face, :data:`HAND_AT_FACE`, the other arm across the body,
+    :data:`ARM_ACROSS`); with ``legs_apart`` each symmetric one also as ``"<name>+legs"``, the
+    thighs 12° out to the sides (a draped figure's legs are hidden: the face poses are tried
+    with the legs together only, which keeps the ranking cheap). Rotations are built in the model's
     rest frames (``model.rest_frames``).
 
     Parameters
@@ -126,11 +147,20 @@ def pose_candidates(model, bones, t_pose=None, names=("rest", "t-pose", "a20", "
             for bone, rotvec in HANDS_ON_HIPS.items():
                 pose[pos[bone]] = rotvec
             arms["hands-hips"] = pose
+        for name, face, across in (("face-l", HAND_AT_FACE, _mirrored(ARM_ACROSS)),
+                                   ("face-r", _mirrored(HAND_AT_FACE), ARM_ACROSS)):
+            if name in names:
+                pose = zero.copy()
+                for bone, rotvec in {**face, **across}.items():
+                    pose[pos[bone]] = rotvec
+                arms[name] = pose
     for name, pose in arms.items():
         if name in names:
             out[name] = pose
     if legs_apart and {"thigh_l", "thigh_r", "foot_l", "foot_r"} <= set(pos):
         for name, pose in list(out.items()):
+            if name.startswith("face-"):
+                continue
             legs = pose.copy()
             for side, sign in (("l", 1.0), ("r", -1.0)):
                 turn(legs, f"thigh_{side}", (0.0, 0.0, sign), np.radians(12.0))
