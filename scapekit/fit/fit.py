@@ -17,9 +17,10 @@ a loaded :class:`~scapekit.scan.Scan` and records the scan↔model transform. St
    surface (:func:`surface_centre`). This replaces the paper's skeleton extraction with cues
    measured on every benchmark scan.
 2. **ICP rounds.** Nearest compatible pairs in both directions (a random tenth, drawn by surface
-   area, robust weights),
-   then the pose step and the shape step of eq. 5 in alternation, until the mean pair
-   distance stops improving or the round limit is hit. Each round is recorded.
+   area, robust weights), and self-contact pairs that pull a limb found inside another body
+   part back out of it (:mod:`scapekit.fit.contact`), then the pose step and the shape step
+   of eq. 5 in alternation, until the mean pair distance stops improving or the round limit
+   is hit. Each round is recorded.
 3. **Under clothing.** From round ``label_from`` on, every ``label_every`` rounds, each scan
    vertex is labelled skin, garment or hair from its signed offset to the current body
    (:func:`scapekit.fit.labels.label_scan`), and pairs on garment and hair are weighted
@@ -40,6 +41,7 @@ from scipy.spatial import cKDTree
 
 from .._progress import as_progress, steps
 from ..geometry import vertex_areas, vertex_normals
+from .contact import body_parts, self_contact_pairs
 from .correspondences import Pairs, compatible_pairs
 from .initial_pose import facing_yaws, pose_candidates, surface_centre
 from .labels import GARMENT_MM, GROW_MM, hand_weight, label_scan, scan_graph, signed_offsets
@@ -118,11 +120,22 @@ class FitOptions:
     #: body points may go this far (metres) below the scan's lowest point, no farther; None:
     #: no floor (a scan under 1 m tall has none)
     floor_margin: float | None = 0.02
+    #: the body may not pass through itself: each round pairs the vertices of one body part
+    #: found inside another with that part's surface (:mod:`~scapekit.fit.contact`), up to
+    #: ``n_contact_pairs`` of them. Without it a draped statue's thighs merged in the drapery
+    #: (Maria: 26-32 % of the body inside itself, refused)
+    self_contact: bool = True
+    n_contact_pairs: int = 256
 
 
-def _pairs_arrays(pairs: Pairs, dtype):
-    return (jnp.asarray(pairs.model_index), jnp.asarray(pairs.target, dtype),
-            jnp.asarray(pairs.normal, dtype), jnp.asarray(pairs.weight, dtype))
+def _pairs_arrays(pairs: Pairs, dtype, contact=None):
+    """The solver's (model index, target, normal, weight) arrays: the scan pairs, then the
+    self-contact pairs when there are any (:mod:`~scapekit.fit.contact`)."""
+    parts = [pairs] if contact is None else [pairs, contact]
+    return (jnp.asarray(np.concatenate([p.model_index for p in parts]).astype(np.int32)),
+            jnp.asarray(np.concatenate([p.target for p in parts]), dtype),
+            jnp.asarray(np.concatenate([p.normal for p in parts]), dtype),
+            jnp.asarray(np.concatenate([p.weight for p in parts]), dtype))
 
 
 #: starting poses whose overlap is within this share of the best one's are tried as well
@@ -208,6 +221,8 @@ class _Fitter:
                 self.scan_density = vertex_areas(self.points, faces)
         elif options.pair_density != "vertex":
             raise ValueError(f"pair_density {options.pair_density!r}: use 'vertex' or 'area'")
+        self.parts = body_parts(model.weights, model.bone_names) if options.self_contact else None
+        self.contact = None  # the latest round's self-contact pairs (:meth:`pairs`)
         self.segments = None
         if options.segment_prior:
             from .skeleton import database_ranges
@@ -223,10 +238,15 @@ class _Fitter:
 
     def pairs(self, params, fraction=None, deflate=False):
         """The round's pairs; ``deflate``: cloth outside the body does not pull at all (the
-        round after new labels, so the body shrinks back under the cloth it had swollen into)."""
+        round after new labels, so the body shrinks back under the cloth it had swollen into).
+        With ``options.self_contact`` the round's self-contact pairs are found too, at the same
+        body, and kept in ``self.contact`` for the round's pose and shape solves."""
         v, _ = self.posed(params)
+        normals = vertex_normals(v, self.faces)
+        if self.parts is not None:
+            self.contact = self_contact_pairs(v, normals, *self.parts, n_pairs=self.options.n_contact_pairs)
         return compatible_pairs(
-            v, vertex_normals(v, self.faces), self.points, self.normals, self.rng,
+            v, normals, self.points, self.normals, self.rng,
             scan_tree=self.tree, n_model=self.options.n_model_pairs,
             n_scan=self.options.n_scan_pairs, fraction=fraction or self.options.fraction,
             max_angle=self.options.max_angle, scan_labels=self.labels,
@@ -287,12 +307,12 @@ class _Fitter:
         """One ICP round's pose step; ``stiffness`` < 1 tightens the pose prior (coarse start)."""
         pairs = self.pairs(params, deflate=deflate)
         sigma = jnp.asarray(self.pose_sigma * stiffness, self.dtype)
-        params, _ = solve_pose(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype),
+        params, _ = solve_pose(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype, self.contact),
                                self.w_sparse, self.options.weights, self.options.pose_steps, sigma)
         return params, pairs
 
     def shape_round(self, params, pairs, prior_gain=1.0, damping=0.0):
-        return solve_shape(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype),
+        return solve_shape(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype, self.contact),
                            self.w_sparse, self.options.weights,
                            jnp.asarray(prior_gain, self.dtype), jnp.asarray(damping, self.dtype),
                            self.segments)
