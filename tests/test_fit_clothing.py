@@ -348,3 +348,9 @@ def test_a_bare_fit_runs_two_rounds_past_its_last_prior_change(model):
     gains = [h["prior_gain"] for h in history if h["stage"] == "fit"]
     changed = max(i for i in range(len(gains)) if i == 0 or gains[i] != gains[i - 1])
     assert info["rounds"] == options.max_rounds or info["rounds"] - 1 >= changed + 2
+    # and it stops only once the two-way distance on fixed samples (deterministic, unlike the
+    # round's random tenth of pairs) has gained less than the tolerance for two rounds
+    two_way = np.array([h["two_way_mm"] for h in history if h["stage"] == "fit"])
+    best = np.minimum.accumulate(two_way)
+    if info["rounds"] < options.max_rounds:
+        assert best[-3] - best[-1] < 2 * options.tolerance_mm and best[-3] - two_way[-2] < options.tolerance_mm

@@ -60,6 +60,10 @@ class FitOptions:
     max_rounds: int = 24
     min_rounds: int = 8
     hypothesis_rounds: int = 5
+    #: a round that improves the best two-way distance to the scan (:func:`_two_way`, on the
+    #: fixed samples) by less than this (mm) has stalled. The round's own mean pair distance,
+    #: over a fresh random tenth, jitters by about as much: on the bare bench's mild-mm-zup it
+    #: "stalled" at round 11 (1.37 mm) of a fit that went on improving to round 17 (1.19 mm)
     tolerance_mm: float = 0.05
     #: a fit whose mean pair distance is still above this (mm) is not stopped for stalling: a
     #: fit that starts far off improves slowly, with plateaus the stall rule would take for
@@ -334,8 +338,9 @@ def beta_prior_gain(options: FitOptions, round_: int, labels=None) -> float:
 
 def may_stop(options: FitOptions, round_: int, stalled: int, score: float, since: int) -> bool:
     """Whether the ICP rounds may stop after round ``round_``: at least ``options.min_rounds``
-    run, the mean pair distance ``score`` (mm) has stalled for two rounds (``stalled``) below
-    ``options.converged_mm``, and two rounds have passed ``since`` the cost last changed — new
+    run, the fit has stalled for two rounds (``stalled``: the two-way distance on fixed samples
+    improved by less than ``options.tolerance_mm``), its mean pair distance ``score`` (mm) is
+    below ``options.converged_mm``, and two rounds have passed ``since`` the cost last changed — new
     labels, or a new β prior gain (:func:`beta_prior_gain`). Without the last rule a bare scan
     whose prior dropped to its floor at the first labels (round 8) could stop one round later,
     before β had used it: on the bare bench mild-4 stopped so after 10 rounds at 1.62 mm (skin
@@ -478,8 +483,11 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
                         "scale": float(np.exp(params["log_scale"])), "prior_gain": gain})
         step(f"round {round_ + 1:2d}: {score:.2f} mm mean pair distance, "
              f"{100 * share:.0f}% pairs compatible")
-        stalled = stalled + 1 if previous - score < options.tolerance_mm else 0
-        previous = min(previous, score)
+        # progress is measured on fixed samples, deterministic for given parameters
+        two_way = 1000 * _two_way(fitter, fitter.posed(params)[0])
+        history[-1]["two_way_mm"] = two_way
+        stalled = stalled + 1 if previous - two_way < options.tolerance_mm else 0
+        previous = min(previous, two_way)
         if may_stop(options, round_, stalled, score, since=max(relabelled, settled)):
             break
     info = {"yaw_deg": float(np.degrees(yaw)), "arms": arms, "pose_bones": fitter.pose_bones,
