@@ -172,6 +172,10 @@ def _overlap(fitter, yaw, pose, cap=0.1):
     return _two_way(fitter, (v - surface_centre(v)) * scale + fitter.centre, cap)
 
 
+#: the parameters :func:`~scapekit.fit.solver.posed_model` reads
+_POSED_BY = ("rotation", "translation", "log_scale", "pose", "betas")
+
+
 class _Fitter:
     def __init__(self, model, points, normals, options: FitOptions, pose_init, tree=None, faces=None):
         self.options = options
@@ -227,6 +231,7 @@ class _Fitter:
             raise ValueError(f"pair_density {options.pair_density!r}: use 'vertex' or 'area'")
         self.parts = body_parts(model.weights, model.bone_names) if options.self_contact else None
         self.contact = None  # the latest round's self-contact pairs (:meth:`pairs`)
+        self._posed = None   # the last (parameters, posed body) of :meth:`posed`
         self.segments = None
         if options.segment_prior:
             from .skeleton import database_ranges
@@ -237,8 +242,15 @@ class _Fitter:
                 self.segments = (jnp.asarray(index), jnp.asarray(low, self.dtype), jnp.asarray(high, self.dtype))
 
     def posed(self, params):
-        v, j = posed_model(self.jm, self.pose_index, params)
-        return np.asarray(v, dtype=np.float64), np.asarray(j, dtype=np.float64)
+        """M(θ, β) and its joints for ``params``, as float64 arrays. The last answer is kept:
+        a round's stop test and the next round's pairs pose the same parameters (JAX arrays
+        are immutable, so the arrays' identities are the key)."""
+        key = tuple(params[k] for k in _POSED_BY)
+        if self._posed is None or any(a is not b for a, b in zip(self._posed[0], key)):
+            v, j = (np.array(a, dtype=np.float64) for a in posed_model(self.jm, self.pose_index, params))
+            v.flags.writeable = j.flags.writeable = False  # shared by the callers
+            self._posed = (key, (v, j))
+        return self._posed[1]
 
     def pairs(self, params, fraction=None, deflate=False):
         """The round's pairs; ``deflate``: cloth outside the body does not pull at all (the
