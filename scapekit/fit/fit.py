@@ -10,17 +10,16 @@ a loaded :class:`~scapekit.scan.Scan` and records the scan↔model transform. St
    the hips, or spread anywhere up to a T; the legs may stand apart: a set of starting poses
    (:func:`pose_candidates`: arms at 20–90° from the vertical, the template's A-pose, hands
    on the hips, one hand at the face and the other arm across the body; legs together or
-   apart) is ranked by how well each, on the mean body scaled
-   to the scan's height, overlaps the scan (a truncated two-way nearest-point distance,
-   :func:`_overlap`), and the best one or two per facing get a few stiff rounds; the one whose
-   pairs agree best wins. Every start is the mean shape at scale 1, centred on the scan by
-   surface (:func:`surface_centre`). This replaces the paper's skeleton extraction with cues
-   measured on every benchmark scan.
+   apart) is ranked by how well each, on the mean body scaled to the scan's height, overlaps
+   the scan (a truncated two-way nearest-point distance, :func:`_overlap`), and the best one
+   or two per facing get a few stiff rounds; the one whose pairs agree best wins. Every start
+   is the mean shape at scale 1, centred on the scan by surface (:func:`surface_centre`). This
+   replaces the paper's skeleton extraction with cues measured on every benchmark scan.
 2. **ICP rounds.** Nearest compatible pairs in both directions (a random tenth, drawn by surface
    area, robust weights), and self-contact pairs that pull a limb found inside another body
    part back out of it (:mod:`scapekit.fit.contact`), then the pose step and the shape step
-   of eq. 5 in alternation, until the mean pair distance stops improving or the round limit
-   is hit. Each round is recorded.
+   of eq. 5 in alternation, until the fit stops improving (the two-way distance on fixed
+   samples, :func:`may_stop`) or the round limit is hit. Each round is recorded.
 3. **Under clothing.** From round ``label_from`` on, every ``label_every`` rounds, each scan
    vertex is labelled skin, garment or hair from its signed offset to the current body
    (:func:`scapekit.fit.labels.label_scan`), and pairs on garment and hair are weighted
@@ -127,7 +126,7 @@ class FitOptions:
     #: the body may not pass through itself: each round pairs the vertices of one body part
     #: found inside another with that part's surface (:mod:`~scapekit.fit.contact`), up to
     #: ``n_contact_pairs`` of them. Without it a draped statue's thighs merged in the drapery
-    #: (Maria: 26-32 % of the body inside itself, refused)
+    #: (bench/bench_real.py's Maria.glb: 32 % of the fitted body inside itself; with it 4 %)
     self_contact: bool = True
     n_contact_pairs: int = 256
 
