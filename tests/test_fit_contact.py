@@ -3,7 +3,7 @@
 import numpy as np
 import trimesh
 
-from scapekit.fit.contact import PART_BONES, body_parts, self_contact_pairs
+from scapekit.fit.contact import PART_BONES, body_parts, floor_pairs, self_contact_pairs
 from scapekit.geometry import vertex_normals
 
 LEFT_LEG, RIGHT_LEG, LEFT_ARM = 0, 1, 2
@@ -73,3 +73,57 @@ def test_a_body_that_does_not_cross_itself_has_no_contact(model, template):
     for V in (np.asarray(model.mean_vertices), np.asarray(template.vertices)):
         c = self_contact_pairs(V, vertex_normals(V, model.faces), part, pure)
         assert c.n_inside == 0
+
+
+def test_floor_pairs_lift_every_vertex_below_the_floor_onto_it():
+    V = np.array([[0.0, 0.01, 0.0], [0.1, -0.02, 0.3], [0.2, 0.5, 0.0], [0.3, 0.0149, 0.1]])
+    c = floor_pairs(V, 0.015, n_pairs=8)
+    used = c.weight > 0
+    assert c.n_inside == 3 and sorted(c.model_index[used]) == [0, 1, 3]
+    assert np.allclose(c.target[used][:, 1], 0.015) and np.allclose(c.target[used][:, [0, 2]], V[c.model_index[used]][:, [0, 2]])
+    assert np.allclose(c.normal[used], [0.0, 1.0, 0.0])
+    assert not floor_pairs(V, None, n_pairs=8).weight.any()
+    assert (floor_pairs(V, 1.0, n_pairs=2).weight > 0).sum() == 2
+
+
+def test_a_shod_scan_raises_the_floor_and_a_bare_one_does_not(model):
+    """Feet labelled cloth (shoes: the soles pushed 18 mm down, the uppers 9 mm out) move the
+    floor to the scan's lowest point plus ``shoe_sole``, and a body sunk below it gets floor
+    pairs; bare feet keep the floor 2 cm below the lowest point."""
+    from scapekit.fit import FitOptions
+    from scapekit.fit.fit import _Fitter, initial_params
+
+    options = FitOptions()
+    body = np.asarray(model.body())
+    faces = np.asarray(model.faces)
+    names = list(model.bone_names)
+    feet = np.isin(np.asarray(model.weights).argmax(axis=1),
+                   [names.index(b) for b in ("foot_l", "foot_r", "ball_l", "ball_r")])
+    N = vertex_normals(body, faces)
+    shod = body + np.where(feet[:, None], np.where(N[:, 1:2] < -0.5, 0.018, 0.009) * N, 0.0)
+    for scan, is_shod in ((shod, True), (body, False)):
+        lift = -scan[:, 1].min()
+        points = scan + [0.0, lift, 0.0]
+        fitter = _Fitter(model, points, vertex_normals(points, faces), options, {}, faces=faces)
+        params = initial_params(fitter.jm, len(fitter.pose_bones), translation=(0.0, lift, 0.0), dtype=fitter.dtype)
+        fitter.relabel(params)
+        assert fitter.shod is is_shod
+        assert np.isclose(fitter.floor, options.shoe_sole if is_shod else -options.floor_margin)
+        sunk = initial_params(fitter.jm, len(fitter.pose_bones), translation=(0.0, lift - 0.01, 0.0), dtype=fitter.dtype)
+        fitter.pairs(sunk)
+        floor = fitter.contact.weight[-options.n_floor_pairs:]
+        assert bool(floor.any()) is is_shod  # the shod body 8 mm above the scan's lowest point: below 15
+
+
+def test_standing_on_soles_shortens_the_body_by_the_sole_and_keeps_its_head(model):
+    from scapekit.fit import FitOptions
+    from scapekit.fit.fit import _Fitter, initial_params
+
+    points = np.asarray(model.body())
+    options = FitOptions()
+    fitter = _Fitter(model, points, vertex_normals(points, model.faces), options, {}, faces=np.asarray(model.faces))
+    params = initial_params(fitter.jm, len(fitter.pose_bones), dtype=fitter.dtype)
+    before, _ = fitter.posed(params)
+    after, _ = fitter.posed(fitter.stand_on_soles(params))
+    assert np.isclose(np.ptp(before[:, 1]) - np.ptp(after[:, 1]), options.shoe_sole, atol=0.003)
+    assert np.isclose(before[:, 1].max(), after[:, 1].max(), atol=1e-4)

@@ -1,4 +1,4 @@
-"""The body may not pass through itself: self-contact pairs for the fit.
+"""The body may not pass through itself, nor through the floor: contact pairs for the fit.
 
 A scan of a draped statue, or of a long dress, hides the legs and often the arms in one
 surface. Nothing in the data term stops the body from filling it: the thighs swell into the
@@ -15,6 +15,12 @@ penalty of body-fitting methods (SMPLify-X, Pavlakos et al. 2019, with a boundin
 hierarchy over triangles), done the ICP way, by nearest vertices, which the fit already uses
 for its data term.
 
+The floor is a contact too (:func:`floor_pairs`): every body vertex below it is paired with the
+floor plane. The scan pairs already do so for the vertices they sample, but a random tenth
+holds only a few of the soles' vertices, too few to lift a body standing in shoes, whose
+floor :func:`~scapekit.fit.fit_scan` raises by a sole's thickness once the feet are found
+to be shod.
+
 Parts are the legs, the arms (without the hands) and the trunk with the head
 (:data:`PART_BONES`); only vertices skinned almost wholly (:data:`PURITY`) to one part take
 part, so a joint's own crease (the groin, the armpit, a bent elbow) never counts. The hands
@@ -28,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["PART_BONES", "PART_RANK", "PURITY", "Contact", "body_parts", "self_contact_pairs"]
+__all__ = ["PART_BONES", "PART_RANK", "PURITY", "Contact", "body_parts", "floor_pairs", "self_contact_pairs"]
 
 #: bones of each body part whose vertices must not enter another part; every other bone
 #: (pelvis, spine, clavicles, neck, head) is the trunk's, the hands' bones are no part's
@@ -55,7 +61,7 @@ class Contact:
     target: np.ndarray
     normal: np.ndarray
     weight: np.ndarray
-    n_inside: int
+    n_inside: int  #: how many vertices were found inside (or below the floor), before thinning
 
 
 def body_parts(weights, bone_names, purity=PURITY):
@@ -129,3 +135,24 @@ def self_contact_pairs(vertices, normals, part, pure, *, n_pairs=256, reach=0.05
     target[:m] = V[i] - (depth - margin)[:, None] * N[jj]
     weight[:m] = 1.0
     return Contact(model_index=model_index, target=target, normal=normal, weight=weight, n_inside=n_inside)
+
+
+def floor_pairs(vertices, floor, *, n_pairs=128) -> Contact:
+    """Pairs lifting every body vertex below the height ``floor`` (model-frame y) onto the
+    floor plane (thinned evenly to ``n_pairs``; all zero weights when ``floor`` is None)."""
+    V = np.asarray(vertices, dtype=np.float64)
+    sunk = np.zeros(0, dtype=int) if floor is None else np.flatnonzero(V[:, 1] < floor)
+    n_sunk = len(sunk)
+    if n_sunk > n_pairs:
+        sunk = sunk[np.linspace(0, n_sunk - 1, n_pairs).round().astype(int)]
+    m = len(sunk)
+    model_index = np.zeros(n_pairs, dtype=np.int32)
+    target = np.zeros((n_pairs, 3))
+    normal = np.zeros((n_pairs, 3))
+    weight = np.zeros(n_pairs)
+    model_index[:m] = sunk
+    if m:
+        target[:m] = V[sunk] * [1.0, 0.0, 1.0] + [0.0, floor, 0.0]
+    normal[:m] = [0.0, 1.0, 0.0]
+    weight[:m] = 1.0
+    return Contact(model_index=model_index, target=target, normal=normal, weight=weight, n_inside=n_sunk)

@@ -40,10 +40,10 @@ from scipy.spatial import cKDTree
 
 from .._progress import as_progress, steps
 from ..geometry import vertex_areas, vertex_normals
-from .contact import body_parts, self_contact_pairs
+from .contact import Contact, body_parts, floor_pairs, self_contact_pairs
 from .correspondences import Pairs, compatible_pairs
 from .initial_pose import facing_yaws, pose_candidates, surface_centre
-from .labels import GARMENT_MM, GROW_MM, hand_weight, label_scan, scan_graph, signed_offsets
+from .labels import GARMENT, GARMENT_MM, GROW_MM, hand_weight, label_scan, scan_graph, signed_offsets
 from .report import fit_stats, self_intersection, unexplained_parts
 from .stage import surface_offsets
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
@@ -129,6 +129,19 @@ class FitOptions:
     #: (bench/bench_real.py's Maria.glb: 32 % of the fitted body inside itself; with it 4 %)
     self_contact: bool = True
     n_contact_pairs: int = 256
+    #: shoes: once the labels find the feet shod (most of the scan nearest the body's feet is
+    #: cloth), the body's soles stand this far (metres) above the scan's lowest point, not on
+    #: it — the thinnest common shoe sole (heels stand higher). The body, which until then had
+    #: grown into the soles, is shortened by as much (:meth:`_Fitter.stand_on_soles`), and
+    #: every body vertex below the raised floor is lifted to it from then on
+    #: (:func:`~scapekit.fit.contact.floor_pairs`). Without it a shod body stood on the soles'
+    #: undersides, its legs stretched to reach them. Measured on the clothed bench (18 mm
+    #: soles, seeds 0-2): joints 10.5/10.2/10.4 -> 9.5/9.5/9.6 mm, 1/2L1 0.0527/0.0524/0.0520 ->
+    #: 0.0498/0.0499/0.0491, heavy-plinth's knees 46/43/43 -> 34/23/29 mm, petite-a60-shorts'
+    #: 43/38/37 -> 27/34/29 mm (the clothed T-pose character's 12/12/13 -> 21/18/17 mm: its
+    #: thighs were already short). None: shoes are not told apart.
+    shoe_sole: float | None = 0.015
+    n_floor_pairs: int = 128
 
 
 def _pairs_arrays(pairs: Pairs, dtype, contact=None):
@@ -197,6 +210,8 @@ class _Fitter:
         # at y = 0): the body's feet may not sink below it (a cropped sole, a shoe's)
         lowest, tall = float(self.points[:, 1].min()), float(np.ptp(self.points[:, 1]))
         self.floor = lowest - options.floor_margin if options.floor_margin is not None and tall > 1.0 else None
+        self.bare_floor, self.lowest = self.floor, lowest
+        self.shod = False
         self.rng = np.random.default_rng(options.seed)
         self.pose_init = pose_init
         self.height = float(np.ptp(model.body()[:, 1]))
@@ -229,6 +244,8 @@ class _Fitter:
         elif options.pair_density != "vertex":
             raise ValueError(f"pair_density {options.pair_density!r}: use 'vertex' or 'area'")
         self.parts = body_parts(model.weights, model.bone_names) if options.self_contact else None
+        heaviest = np.asarray(model.weights).argmax(axis=1)
+        self.feet = np.isin(heaviest, [i for i, b in enumerate(names) if b.startswith(("foot", "ball"))])
         self.contact = None  # the latest round's self-contact pairs (:meth:`pairs`)
         self._posed = None   # the last (parameters, posed body) of :meth:`posed`
         self.segments = None
@@ -254,12 +271,19 @@ class _Fitter:
     def pairs(self, params, fraction=None, deflate=False):
         """The round's pairs; ``deflate``: cloth outside the body does not pull at all (the
         round after new labels, so the body shrinks back under the cloth it had swollen into).
-        With ``options.self_contact`` the round's self-contact pairs are found too, at the same
-        body, and kept in ``self.contact`` for the round's pose and shape solves."""
+        The round's contact pairs are found too, at the same body, and kept in ``self.contact``
+        for the round's pose and shape solves: self-contact (``options.self_contact``) and, on
+        shod feet, the raised floor (``options.shoe_sole``)."""
         v, _ = self.posed(params)
         normals = vertex_normals(v, self.faces)
+        contacts = []
         if self.parts is not None:
-            self.contact = self_contact_pairs(v, normals, *self.parts, n_pairs=self.options.n_contact_pairs)
+            contacts.append(self_contact_pairs(v, normals, *self.parts, n_pairs=self.options.n_contact_pairs))
+        if self.options.shoe_sole is not None:
+            contacts.append(floor_pairs(v, self.floor if self.shod else None, n_pairs=self.options.n_floor_pairs))
+        self.contact = None if not contacts else Contact(
+            *(np.concatenate([getattr(c, k) for c in contacts]) for k in ("model_index", "target", "normal", "weight")),
+            n_inside=contacts[0].n_inside)
         return compatible_pairs(
             v, normals, self.points, self.normals, self.rng,
             scan_tree=self.tree, n_model=self.options.n_model_pairs,
@@ -284,6 +308,11 @@ class _Fitter:
                             grow_mm=self.options.grow_mm)
         before = 0 if self.labels is None else int((self.labels > 0).sum())
         self.labels = labels if (labels > 0).any() else None
+        if self.options.shoe_sole is not None and self.bare_floor is not None:
+            # shod: most of the scan nearest the body's feet is cloth
+            feet = self.feet[nearest]
+            self.shod = bool(feet.any() and np.mean(labels[feet] == GARMENT) > 0.5)
+            self.floor = self.lowest + self.options.shoe_sole if self.shod else self.bare_floor
         grew = int((labels > 0).sum()) > before + 0.002 * len(labels)
         return labels, grew
 
@@ -299,6 +328,21 @@ class _Fitter:
         v, _ = self.posed(params)
         params["translation"] = jnp.asarray(centre - surface_centre(v), self.dtype)
         return params
+
+    def stand_on_soles(self, params, sign=1.0):
+        """The body shortened by ``options.shoe_sole``, its top kept where it is: the least-norm
+        change of β (as :meth:`scale_into_shape`) that lowers the rest body's stature so much.
+        Until the feet were found shod the fit took the soles for feet and the body had grown
+        into them. ``sign`` −1 lengthens it back, for feet found shod by a misfit that later
+        labels no longer find so (a bare body on a floor, 1.9 m tall, not yet fitted at the
+        first labels)."""
+        _, g = self.stature
+        betas = np.asarray(params["betas"], dtype=np.float64) - sign * g * self.options.shoe_sole / (g @ g)
+        top = self.posed(params)[0][:, 1].max()
+        out = {**params, "betas": jnp.asarray(betas, self.dtype)}
+        drop = top - self.posed(out)[0][:, 1].max()
+        out["translation"] = params["translation"] + jnp.asarray([0.0, drop, 0.0], self.dtype)
+        return out
 
     def scale_into_shape(self, params):
         """The global scale's share of the body's size moved into β: the least-norm change of
@@ -470,6 +514,7 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
     relabelled = -10
     settled, last_gain = -10, None
     deflating = 0
+    on_soles = False
     for round_ in range(options.max_rounds):
         deflate = deflating > 0
         deflating -= 1
@@ -477,12 +522,14 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
                 and (round_ - options.label_from) % options.label_every == 0):
             had = fitter.labels
             labels, grew = fitter.relabel(params)
+            if fitter.shod != on_soles:  # the body had grown into the soles (or, unshod, gets back)
+                params, on_soles = fitter.stand_on_soles(params, 1.0 if fitter.shod else -1.0), fitter.shod
             if grew:  # two rounds in which the new cloth does not pull the body out
                 deflate, deflating = True, 1
             if grew or (had is not None and fitter.labels is None):
                 relabelled, stalled, previous = round_, 0, np.inf  # the weights changed: start afresh
             history.append({"stage": "labels", "round": round_, "garment": float(np.mean(labels == 1)),
-                            "hair": float(np.mean(labels == 2))})
+                            "hair": float(np.mean(labels == 2)), "shod": fitter.shod})
         # coarse to fine: a stiff skeleton first, so the body turns and scales as a whole
         params, pairs = fitter.pose_round(params, stiffness=min(1.0, 0.4 + 0.15 * round_), deflate=deflate)
         gain = beta_prior_gain(options, round_, fitter.labels)
