@@ -127,3 +127,5 @@ def test_standing_on_soles_shortens_the_body_by_the_sole_and_keeps_its_head(mode
     after, _ = fitter.posed(fitter.stand_on_soles(params))
     assert np.isclose(np.ptp(before[:, 1]) - np.ptp(after[:, 1]), options.shoe_sole, atol=0.003)
     assert np.isclose(before[:, 1].max(), after[:, 1].max(), atol=1e-4)
+    back, _ = fitter.posed(fitter.stand_on_soles(fitter.stand_on_soles(params), -1.0))  # unshod again
+    assert np.allclose(back, before, atol=1e-4)

@@ -333,9 +333,7 @@ class _Fitter:
         """The body shortened by ``options.shoe_sole``, its top kept where it is: the least-norm
         change of β (as :meth:`scale_into_shape`) that lowers the rest body's stature so much.
         Until the feet were found shod the fit took the soles for feet and the body had grown
-        into them. ``sign`` −1 lengthens it back, for feet found shod by a misfit that later
-        labels no longer find so (a bare body on a floor, 1.9 m tall, not yet fitted at the
-        first labels)."""
+        into them. ``sign`` −1 lengthens it back."""
         _, g = self.stature
         betas = np.asarray(params["betas"], dtype=np.float64) - sign * g * self.options.shoe_sole / (g @ g)
         top = self.posed(params)[0][:, 1].max()
@@ -522,8 +520,12 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
                 and (round_ - options.label_from) % options.label_every == 0):
             had = fitter.labels
             labels, grew = fitter.relabel(params)
-            if fitter.shod != on_soles:  # the body had grown into the soles (or, unshod, gets back)
-                params, on_soles = fitter.stand_on_soles(params, 1.0 if fitter.shod else -1.0), fitter.shod
+            # the body had grown into the soles: shortened once. Lengthening it back when later
+            # labels no longer find the feet shod mended a misfit (bench_real.py's floor.ply:
+            # 1.72 -> 1.42 mm) but undid real shoes whose labels flicker (clothed bench, seed 0:
+            # 1/2L1 0.0498 -> 0.0523, shirt-trousers-a45 0.0505 -> 0.0654)
+            if fitter.shod and not on_soles:
+                params, on_soles = fitter.stand_on_soles(params), True
             if grew:  # two rounds in which the new cloth does not pull the body out
                 deflate, deflating = True, 1
             if grew or (had is not None and fitter.labels is None):
