@@ -137,9 +137,11 @@ class FitOptions:
     #: (:func:`~scapekit.fit.contact.floor_pairs`). Without it a shod body stood on the soles'
     #: undersides, its legs stretched to reach them. Measured on the clothed bench (18 mm
     #: soles, seeds 0-2): joints 10.5/10.2/10.4 -> 9.5/9.5/9.6 mm, 1/2L1 0.0527/0.0524/0.0520 ->
-    #: 0.0498/0.0499/0.0491, heavy-plinth's knees 46/43/43 -> 34/23/29 mm, petite-a60-shorts'
-    #: 43/38/37 -> 27/34/29 mm (the clothed T-pose character's 12/12/13 -> 21/18/17 mm: its
-    #: thighs were already short). None: shoes are not told apart.
+    #: 0.0498/0.0503/0.0497, heavy-plinth's knees 46/43/43 -> 35/23/29 mm, petite-a60-shorts'
+    #: 44/38/37 -> 27/34/29 mm (the clothed T-pose character's 12/12/13 -> 21/18/18 mm: its
+    #: thighs were already short). A bare 1.9 m body not yet fitted at its first labels can
+    #: be taken for shod (bench_real.py's floor.ply: 1.52 -> 1.72 mm). None: shoes are not
+    #: told apart.
     shoe_sole: float | None = 0.015
     n_floor_pairs: int = 128
 
