@@ -189,14 +189,17 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
         return _smooth(np.clip((1000 * offsets - mm) / (2 * ramp_mm) + 0.5, 0.0, 1.0), A, smoothing) > 0.5
 
     cloth = beyond(garment_mm)
-    w = np.asarray(model_weights)[np.asarray(nearest)]        # each scan vertex's body weights
-    bone = np.argmax(w, axis=1)
+    # what each scan vertex needs of its nearest body vertex's weights, looked up per body
+    # vertex and gathered (gathering the whole weight rows for 100K scan vertices cost ~25 ms)
+    W = np.asarray(model_weights)
+    nearest = np.asarray(nearest)
+    bone = np.argmax(W, axis=1)[nearest]
     # a head the scan lies on both sides of — the body sticking out of the scan there too, by
     # more than ``through_mm`` — is a misfit (not yet turned), not hair; any body part is, in a
     # fit that is not yet near the scan anywhere
     through = offsets < -through_mm / 1000.0
-    size = np.bincount(bone, minlength=w.shape[1])
-    misfit = np.bincount(bone, weights=through, minlength=w.shape[1]) > through_share * np.maximum(size, 1)
+    size = np.bincount(bone, minlength=W.shape[1])
+    misfit = np.bincount(bone, weights=through, minlength=W.shape[1]) > through_share * np.maximum(size, 1)
     if through.mean() <= unconverged_share:
         misfit &= np.isin(np.asarray(bone_names), misfit_bones)
     misfit = misfit[bone]                                      # per scan vertex
@@ -213,7 +216,7 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
         cloth[np.flatnonzero(wide)[seeded[comp]]] = True
     cloth = ~_absorb_small(~cloth, A, min_size)
     # fingers are not posed by the fit: a hand off its fit is no glove
-    cloth &= hand_weight(w, bone_names) < 0.5
+    cloth &= (hand_weight(W, bone_names) < 0.5)[nearest]
     # a separate piece of the scan (a skirt, a shoe, a hair curtain) mostly of cloth is all cloth
     n_comp, comp = connected_components(A, directed=False)
     if n_comp > 1:
@@ -224,7 +227,7 @@ def label_scan(points, offsets, nearest, model_weights, bone_names, *, faces=Non
     labels = np.where(cloth, GARMENT, SKIN).astype(np.int8)
     head = [i for i, b in enumerate(bone_names) if b in HEAD_BONES]
     if head and cloth.any():
-        on_head = w[cloth][:, head].sum(axis=1) > 0.5
+        on_head = (W[:, head].sum(axis=1) > 0.5)[nearest[cloth]]
         labels[np.flatnonzero(cloth)[on_head]] = HAIR
         # a cloth island a quarter of which lies on the head is all hair (long hair hangs from
         # the head past the neck onto the back)
