@@ -110,6 +110,37 @@ def test_a_dask_worker_dying_mid_batch_has_its_variant_redone(batch, tmp_path, m
     assert _files(out) == _files(tmp_path / "local")   # same bytes as a batch nobody interrupted
 
 
+def test_a_dask_batch_that_loses_its_scattered_parts_scatters_them_again(batch, tmp_path):
+    """The race behind a rare failure of the test above: a worker died before the scheduler had
+    registered the other copies of the broadcast parts, so the parts were lost and every task
+    needing them was cancelled. Here the first scatter is cancelled outright: the batch scatters
+    again, redoes the cancelled variants and completes, byte-identical to a local batch."""
+    from distributed import Client, LocalCluster
+
+    from scapekit.reshape import stimuli
+
+    reshaper, parts = batch
+    stimuli.make_stimuli(reshaper, parts, GRIDS, tmp_path / "local", workers=1, rendering=_small_pictures())
+    out = tmp_path / "dask"
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None,
+                      silence_logs=50) as cluster, Client(cluster) as client:
+        scatter, scatters = client.scatter, []
+
+        def losing_scatter(data, **kwargs):
+            future = scatter(data, **kwargs)
+            scatters.append(future)
+            if len(scatters) == 1:
+                client.cancel(future)                    # lost, as with the dying worker
+            return future
+
+        client.scatter = losing_scatter
+        rows = stimuli.make_stimuli(reshaper, parts, GRIDS, out, scheduler=client, rendering=_small_pictures())
+    assert len(scatters) == 2                            # scattered again once, not per variant
+    listed_rows, listed, on_disk = _listed_and_on_disk(out)
+    assert len(rows) == len(listed_rows) == 6 and on_disk == listed
+    assert _files(out) == _files(tmp_path / "local")
+
+
 @pytest.mark.parametrize("runner", ["local-processes", "dask-threads"])
 def test_a_batch_solves_only_a_few_variants_ahead_of_its_writers(batch, tmp_path, monkeypatch, runner):
     """Memory stays flat in a long batch: at most a window of solved variants waits for writers."""

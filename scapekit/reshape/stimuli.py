@@ -35,6 +35,7 @@ import hashlib
 import io
 import itertools
 import os
+from concurrent.futures import CancelledError
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -460,6 +461,10 @@ def _export_in_worker(name, vertices, joints, out_dir, render):
     return _export(_WORKER_PARTS, name, vertices, joints, out_dir, render)
 
 
+#: how many times a Dask batch scatters the avatar's parts again after losing them with a worker
+_MAX_RESCATTERS = 3
+
+
 def _run_dask(scheduler, parts, todo, solved, names, out_dir, render, finish):
     try:
         from distributed import Client, as_completed
@@ -469,16 +474,18 @@ def _run_dask(scheduler, parts, todo, solved, names, out_dir, render, finish):
     client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
     try:
         # on every worker: a worker that dies takes one copy with it, the others keep theirs
-        shared = client.scatter(parts, broadcast=True)
+        shared = [client.scatter(parts, broadcast=True)]
         queue = iter(todo)
         pending = {}
         running = as_completed()
+        rescattered = 0
 
-        def submit(i):
-            result, joints = solved(i)
-            future = client.submit(_export, shared, names[i], result.vertices, joints, str(out_dir), render,
+        def submit(i, result=None, joints=None):
+            if result is None:
+                result, joints = solved(i)
+            future = client.submit(_export, shared[0], names[i], result.vertices, joints, str(out_dir), render,
                                    pure=False)
-            pending[future] = (i, result)
+            pending[future] = (i, result, joints, shared[0])
             running.add(future)
 
         # A worker lost mid-batch has its variants redone on the others by the scheduler (it
@@ -487,8 +494,22 @@ def _run_dask(scheduler, parts, todo, solved, names, out_dir, render, finish):
         for i in itertools.islice(queue, _window(sum(client.nthreads().values()))):
             submit(i)
         for future in running:
-            i, result = pending.pop(future)
-            finish(i, future.result(), result)
+            i, result, joints, used = pending.pop(future)
+            try:
+                files = future.result()
+            except CancelledError:
+                # the scattered parts were lost with a dying worker (the scheduler had not yet
+                # registered the broadcast's other copies: "lose scattered data, which can't be
+                # recovered"), and every task that needed them was cancelled: scatter them
+                # again, once per loss, and redo those variants from their solved shapes
+                if used is shared[0]:
+                    rescattered += 1
+                    if rescattered > _MAX_RESCATTERS:
+                        raise
+                    shared[0] = client.scatter(parts, broadcast=True)
+                submit(i, result, joints)
+                continue
+            finish(i, files, result)
             future.release()
             for i in itertools.islice(queue, 1):
                 submit(i)
