@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["PART_BONES", "PART_RANK", "PURITY", "Contact", "body_parts", "floor_pairs", "self_contact_pairs"]
+__all__ = ["PART_BONES", "PART_RANK", "PURITY", "Contact", "body_parts", "floor_pairs", "joined", "self_contact_pairs"]
 
 #: bones of each body part whose vertices must not enter another part; every other bone
 #: (pelvis, spine, clavicles, neck, head) is the trunk's, the hands' bones are no part's
@@ -62,6 +62,16 @@ class Contact:
     normal: np.ndarray
     weight: np.ndarray
     n_inside: int  #: how many vertices were found inside (or below the floor), before thinning
+
+
+def joined(*blocks) -> Contact:
+    """Blocks of pairs (:class:`Contact`, or the scan's :class:`~scapekit.fit.correspondences.Pairs`)
+    as one, in order: the solver's model index, target, normal and weight arrays."""
+    def cat(k):
+        return np.concatenate([getattr(b, k) for b in blocks])
+
+    return Contact(model_index=cat("model_index").astype(np.int32), target=cat("target"), normal=cat("normal"),
+                   weight=cat("weight"), n_inside=sum(getattr(b, "n_inside", 0) for b in blocks))
 
 
 def body_parts(weights, bone_names, purity=PURITY):

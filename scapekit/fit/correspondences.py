@@ -90,7 +90,7 @@ def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, r
                      scan_tree: cKDTree | None = None, n_model=1536, n_scan=4096,
                      fraction=0.1, max_angle=60.0, max_distance=0.15, robust_scale=None,
                      scan_labels=None, cloth_weight=0.2, cloth_scale=0.008, floor=None,
-                     model_density=None, scan_density=None) -> Pairs:
+                     model_density=None, scan_density=None, model_tree: cKDTree | None = None) -> Pairs:
     """Nearest compatible pairs in both directions, a random ``fraction`` of each side.
 
     Parameters
@@ -128,6 +128,8 @@ def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, r
         Sampling weight of each point (its surface area: pairs spread over the surface rather
         than over the vertices, which crowd on a template's face and hands); None draws
         every point alike.
+    model_tree : cKDTree, optional
+        A k-d tree over ``model_vertices``, if the caller has one (built here otherwise).
 
     Returns
     -------
@@ -154,7 +156,7 @@ def compatible_pairs(model_vertices, model_normals, scan_points, scan_normals, r
 
     # scan -> model
     s_idx, s_valid = _sample(rng, len(scan_points), n_scan, fraction, scan_density)
-    model_tree = cKDTree(model_vertices)
+    model_tree = cKDTree(model_vertices) if model_tree is None else model_tree
     d_sm, m_near = model_tree.query(scan_points[s_idx])
     ok_sm = s_valid & (d_sm < max_distance)
     if scan_normals is not None:

@@ -40,7 +40,7 @@ from scipy.spatial import cKDTree
 
 from .._progress import as_progress, steps
 from ..geometry import vertex_areas, vertex_normals
-from .contact import Contact, body_parts, floor_pairs, self_contact_pairs
+from .contact import body_parts, floor_pairs, joined, self_contact_pairs
 from .correspondences import Pairs, compatible_pairs
 from .initial_pose import facing_yaws, pose_candidates, surface_centre
 from .labels import GARMENT, GARMENT_MM, GROW_MM, hand_weight, label_scan, scan_graph, signed_offsets
@@ -148,12 +148,10 @@ class FitOptions:
 
 def _pairs_arrays(pairs: Pairs, dtype, contact=None):
     """The solver's (model index, target, normal, weight) arrays: the scan pairs, then the
-    self-contact pairs when there are any (:mod:`~scapekit.fit.contact`)."""
-    parts = [pairs] if contact is None else [pairs, contact]
-    return (jnp.asarray(np.concatenate([p.model_index for p in parts]).astype(np.int32)),
-            jnp.asarray(np.concatenate([p.target for p in parts]), dtype),
-            jnp.asarray(np.concatenate([p.normal for p in parts]), dtype),
-            jnp.asarray(np.concatenate([p.weight for p in parts]), dtype))
+    contact pairs when there are any (:mod:`~scapekit.fit.contact`)."""
+    p = joined(pairs) if contact is None else joined(pairs, contact)
+    return (jnp.asarray(p.model_index), jnp.asarray(p.target, dtype), jnp.asarray(p.normal, dtype),
+            jnp.asarray(p.weight, dtype))
 
 
 #: starting poses whose overlap is within this share of the best one's are tried as well
@@ -166,13 +164,14 @@ TRIAL_CAP = 0.05
 CLOTHED_SHARE = 0.01
 
 
-def _two_way(fitter, v, cap=TRIAL_CAP):
+def _two_way(fitter, v, cap=TRIAL_CAP, tree=None):
     """Mean two-way nearest-point distance (metres, each truncated at ``cap``) between posed
     body vertices ``v`` and the scan, over the fixed samples of each: how a trial is ranked.
     The pairs' own mean distance would favour a body that pairs with less of the scan (arms
     down beside a T-pose's sleeves: its pairs are few, and near)."""
     d_model = np.minimum(fitter.tree.query(v[fitter.model_sample], distance_upper_bound=cap)[0], cap)
-    d_scan = np.minimum(cKDTree(v).query(fitter.scan_sample, distance_upper_bound=cap)[0], cap)
+    tree = cKDTree(v) if tree is None else tree  # (a tree over ``v``, if the caller has one)
+    d_scan = np.minimum(tree.query(fitter.scan_sample, distance_upper_bound=cap)[0], cap)
     return float(d_model.mean() + d_scan.mean())
 
 
@@ -211,9 +210,9 @@ class _Fitter:
         # a whole standing body has its soles on the scan's lowest point (the loader puts it
         # at y = 0): the body's feet may not sink below it (a cropped sole, a shoe's)
         lowest, tall = float(self.points[:, 1].min()), float(np.ptp(self.points[:, 1]))
-        self.floor = lowest - options.floor_margin if options.floor_margin is not None and tall > 1.0 else None
-        self.bare_floor, self.lowest = self.floor, lowest
-        self.shod = False
+        self.bare_floor = lowest - options.floor_margin if options.floor_margin is not None and tall > 1.0 else None
+        self.lowest = lowest
+        self.shod = False  # the feet found in shoes (:meth:`relabel`): the floor rises by a sole
         self.rng = np.random.default_rng(options.seed)
         self.pose_init = pose_init
         self.height = float(np.ptp(model.body()[:, 1]))
@@ -250,6 +249,7 @@ class _Fitter:
         self.feet = np.isin(heaviest, [i for i, b in enumerate(names) if b.startswith(("foot", "ball"))])
         self.contact = None  # the latest round's self-contact pairs (:meth:`pairs`)
         self._posed = None   # the last (parameters, posed body) of :meth:`posed`
+        self._body_tree = None
         self.segments = None
         if options.segment_prior:
             from .skeleton import database_ranges
@@ -258,6 +258,12 @@ class _Fitter:
             if ranges is not None:
                 index, low, high, _ = ranges
                 self.segments = (jnp.asarray(index), jnp.asarray(low, self.dtype), jnp.asarray(high, self.dtype))
+
+    @property
+    def floor(self):
+        """No body point may go below this height: ``options.floor_margin`` under the scan's
+        lowest point, or ``options.shoe_sole`` above it once the feet are found shod."""
+        return self.lowest + self.options.shoe_sole if self.shod else self.bare_floor
 
     def posed(self, params):
         """M(θ, β) and its joints for ``params``, as float64 arrays. The last answer is kept:
@@ -268,7 +274,16 @@ class _Fitter:
             v, j = (np.array(a, dtype=np.float64) for a in posed_model(self.jm, self.pose_index, params))
             v.flags.writeable = j.flags.writeable = False  # shared by the callers
             self._posed = (key, (v, j))
+            self._body_tree = None
         return self._posed[1]
+
+    def body_tree(self, params):
+        """A k-d tree over :meth:`posed`'s body, built once per answer: a round's stop test and
+        the next round's pairs query the same body."""
+        v, _ = self.posed(params)
+        if self._body_tree is None:
+            self._body_tree = cKDTree(v)
+        return self._body_tree
 
     def pairs(self, params, fraction=None, deflate=False):
         """The round's pairs; ``deflate``: cloth outside the body does not pull at all (the
@@ -283,9 +298,7 @@ class _Fitter:
             contacts.append(self_contact_pairs(v, normals, *self.parts, n_pairs=self.options.n_contact_pairs))
         if self.options.shoe_sole is not None:
             contacts.append(floor_pairs(v, self.floor if self.shod else None, n_pairs=self.options.n_floor_pairs))
-        self.contact = None if not contacts else Contact(
-            *(np.concatenate([getattr(c, k) for c in contacts]) for k in ("model_index", "target", "normal", "weight")),
-            n_inside=contacts[0].n_inside)
+        self.contact = joined(*contacts) if contacts else None
         return compatible_pairs(
             v, normals, self.points, self.normals, self.rng,
             scan_tree=self.tree, n_model=self.options.n_model_pairs,
@@ -293,6 +306,7 @@ class _Fitter:
             max_angle=self.options.max_angle, scan_labels=self.labels,
             cloth_weight=0.0 if deflate else self.options.cloth_weight, cloth_scale=self.options.cloth_scale,
             floor=self.floor, model_density=self.model_density, scan_density=self.scan_density,
+            model_tree=self.body_tree(params),
         )
 
     @property
@@ -314,7 +328,6 @@ class _Fitter:
             # shod: most of the scan nearest the body's feet is cloth
             feet = self.feet[nearest]
             self.shod = bool(feet.any() and np.mean(labels[feet] == GARMENT) > 0.5)
-            self.floor = self.lowest + self.options.shoe_sole if self.shod else self.bare_floor
         grew = int((labels > 0).sum()) > before + 0.002 * len(labels)
         return labels, grew
 
@@ -331,13 +344,18 @@ class _Fitter:
         params["translation"] = jnp.asarray(centre - surface_centre(v), self.dtype)
         return params
 
+    def _taller(self, betas, rise):
+        """β changed least (in norm: the likeliest under the PCA prior) to make the rest body's
+        stature ``rise`` metres taller (the stature is linear in β)."""
+        _, g = self.stature
+        return np.asarray(betas, dtype=np.float64) + g * rise / (g @ g)
+
     def stand_on_soles(self, params, sign=1.0):
         """The body shortened by ``options.shoe_sole``, its top kept where it is: the least-norm
         change of β (as :meth:`scale_into_shape`) that lowers the rest body's stature so much.
         Until the feet were found shod the fit took the soles for feet and the body had grown
         into them. ``sign`` −1 lengthens it back."""
-        _, g = self.stature
-        betas = np.asarray(params["betas"], dtype=np.float64) - sign * g * self.options.shoe_sole / (g @ g)
+        betas = self._taller(params["betas"], -sign * self.options.shoe_sole)
         top = self.posed(params)[0][:, 1].max()
         out = {**params, "betas": jnp.asarray(betas, self.dtype)}
         drop = top - self.posed(out)[0][:, 1].max()
@@ -356,7 +374,7 @@ class _Fitter:
         s = float(np.exp(params["log_scale"]))
         height = h0 + g @ betas
         v_before, _ = self.posed(params)
-        betas = betas + g * (s * height - height) / (g @ g)
+        betas = self._taller(betas, s * height - height)
         out = {**params, "betas": jnp.asarray(betas, self.dtype), "log_scale": jnp.zeros_like(params["log_scale"])}
         v, _ = self.posed(out)
         out["translation"] = params["translation"] + jnp.asarray(surface_centre(v_before) - surface_centre(v), self.dtype)
@@ -494,7 +512,7 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
             params = fitter.shape_round(params, pairs, prior_gain=100.0)
         params["pose_mean"] = jnp.zeros_like(params["pose"])
         score, share = _score(fitter.pairs(params))
-        two_way = _two_way(fitter, fitter.posed(params)[0])
+        two_way = _two_way(fitter, fitter.posed(params)[0], tree=fitter.body_tree(params))
         history.append({"stage": "hypothesis", "yaw_deg": float(np.degrees(yaw)), "arms": arms,
                         "mean_pair_mm": score, "compatible": share, "two_way_mm": 1000 * two_way})
         trials.append((two_way, params, yaw, arms))
@@ -546,7 +564,7 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
         step(f"round {round_ + 1:2d}: {score:.2f} mm mean pair distance, "
              f"{100 * share:.0f}% pairs compatible")
         # progress is measured on fixed samples, deterministic for given parameters
-        two_way = 1000 * _two_way(fitter, fitter.posed(params)[0])
+        two_way = 1000 * _two_way(fitter, fitter.posed(params)[0], tree=fitter.body_tree(params))
         history[-1]["two_way_mm"] = two_way
         stalled = stalled + 1 if previous - two_way < options.tolerance_mm else 0
         previous = min(previous, two_way)
