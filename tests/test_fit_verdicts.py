@@ -153,3 +153,67 @@ def test_a_body_passing_through_itself_is_not_a_person():
     assert bad["reasons"] == [bad["reasons"][0]] and "passes through itself over 22%" in bad["reasons"][0]
     # a fit saved before the statistic existed is judged as before
     assert assess(stats, np.zeros(10), 1.0, 1.7)["verdict"] == "passed"
+
+
+# ---------------------------------------------------------------------------------------
+# What the unexplained parts of a scan are said to be (unexplained_parts)
+
+_BONES = ["pelvis", "thigh_l", "thigh_r", "calf_l", "calf_r", "hand_l", "hand_r"]
+_JOINTS = np.array([[0, 0.95, 0], [0.09, 0.9, 0], [-0.09, 0.9, 0], [0.09, 0.5, 0], [-0.09, 0.5, 0],
+                    [0.25, 0.8, 0.1], [-0.25, 0.8, 0.1]])
+
+
+def _column():
+    """A standing column as tall as a person (radius 0.2 m, 1.7 m, Y up), finely meshed."""
+    c = trimesh.creation.cylinder(radius=0.2, height=1.7, sections=96)
+    c.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))
+    c.apply_translation([0, 0.85, 0])
+    V, F = trimesh.remesh.subdivide_to_size(c.vertices, c.faces, max_edge=0.02)
+    return np.asarray(V), np.asarray(F)
+
+
+def test_unexplained_cloth_is_said_to_be_drapery_and_a_piece_of_skin_a_seat():
+    """A band around the legs the body does not explain: a chair's when it is skin, loose
+    drapery when it is cloth — and many small pieces of cloth (a statue's fold walls) are
+    drapery together, said once with their share summed; of skin they are nothing named."""
+    from scapekit.fit.report import unexplained_parts
+
+    V, F = _column()
+    band = (V[:, 1] > 0.25) & (V[:, 1] < 0.6)
+    explained = ~band
+    skin, cloth = np.zeros(len(V), bool), band.copy()
+    said = unexplained_parts(V, F, explained, _JOINTS, _BONES, cloth=skin)
+    assert len(said) == 1 and "a chair, a seat?" in said[0]
+    said = unexplained_parts(V, F, explained, _JOINTS, _BONES, cloth=cloth)
+    assert len(said) == 1 and said[0].startswith("loose cloth") and "their pose is a guess" in said[0]
+    assert f"{100 * band.mean():.0f}% of the scan" in said[0]
+    # small patches apart from each other, none 3 % of the scan
+    angle = np.arctan2(V[:, 2], V[:, 0])
+    patches = band & (np.floor(angle / (np.pi / 8)) % 2 == 0) & (np.floor(V[:, 1] / 0.05) % 2 == 0)
+    from scipy.sparse.csgraph import connected_components
+    from scapekit.fit.labels import scan_graph
+
+    A = scan_graph(V, F)
+    n, comp = connected_components(A[patches][:, patches], directed=False)
+    assert n > 10 and np.bincount(comp).max() < 0.03 * len(V)
+    said = unexplained_parts(V, F, ~patches, _JOINTS, _BONES, cloth=patches)
+    assert said == [f"loose cloth that stands off the body (drapery, a cloak or a wide skirt: its folds and hem), "
+                    f"{100 * patches.mean():.0f}% of the scan: the limbs under it cannot be seen, so their pose "
+                    "is a guess"]
+    assert unexplained_parts(V, F, ~patches, _JOINTS, _BONES, cloth=skin) == []
+
+
+def test_pieces_said_alike_are_said_once_with_their_shares_summed():
+    from scapekit.fit.report import unexplained_parts
+
+    V, F = _column()
+    front, back = (V[:, 2] > 0.05), (V[:, 2] < -0.05)
+    band = (V[:, 1] > 0.25) & (V[:, 1] < 0.6)
+    two = band & (front | back)                         # two pieces, parted at the sides
+    from scipy.sparse.csgraph import connected_components
+    from scapekit.fit.labels import scan_graph
+
+    A = scan_graph(V, F)
+    assert connected_components(A[two][:, two], directed=False)[0] == 2
+    said = unexplained_parts(V, F, ~two, _JOINTS, _BONES)
+    assert len(said) == 1 and f"{100 * two.mean():.0f}% of the scan" in said[0] and "chair" in said[0]

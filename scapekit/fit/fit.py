@@ -643,7 +643,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     scale = float(np.exp(params["log_scale"]))
     betas = np.asarray(params["betas"], dtype=np.float64)
     garments = describe_garments(labels, nearest, model.weights, names)
-    found = unexplained_parts(points, faces, explained, joints, names)
+    found = unexplained_parts(points, faces, explained, joints, names, cloth=labels > 0)
     quality = assess(stats, betas, scale, float(np.ptp(vertices[:, 1])), garments=garments,
                      skeleton=skeleton_report(model, betas), found=found)
     info["total_s"] = time.perf_counter() - tic

@@ -55,15 +55,21 @@ def self_intersection(vertices, faces, exclude=None, *, offset=0.004):
     return float(area[inside].sum() / total) if total > 0 else 0.0
 
 
-def unexplained_parts(points, faces, explained, joints, bone_names, *, min_share=0.03):
+def unexplained_parts(points, faces, explained, joints, bone_names, *, cloth=None, min_share=0.03):
     """What the parts of the scan the body does not explain are, in words, biggest first.
 
-    ``explained`` is :func:`fit_stats`' mask. Unexplained points are grouped into
-    connected pieces of the scan; each piece of at least ``min_share`` of the scan is named by
-    where it lies against the fitted skeleton: at the hands (an object held), under the hips
-    and around the thighs (a chair, a seat), beside the body (another person, or an object).
-    A flat, level surface at a seat's height among them (:func:`level_surface`) is said first
-    — a person sitting — and the other pieces then (the chair, the bent legs) are not.
+    ``explained`` is :func:`fit_stats`' mask and ``cloth`` the scan's garment and hair labels
+    (``Fit.scan_labels > 0``). Unexplained points are grouped into connected pieces of the
+    scan; each piece of at least ``min_share`` of the scan is named by where it lies against
+    the fitted skeleton: at the hands (an object held), under the hips and around the thighs
+    (a chair, a seat), beside the body (another person, or an object). A flat, level surface at
+    a seat's height among them (:func:`level_surface`) is said first — a person sitting — and
+    the other pieces then (the chair, the bent legs) are not. A piece that is cloth throughout
+    (:data:`DRAPED_SHARE` of it) and not at the hands or beside the body is loose drapery that
+    stands off the body beyond what clothing explains: so are the many small pieces left over
+    when most of them are cloth (the side walls of a statue's folds, a cloak's hem on the
+    floor: measured on bench_real.py's Maria.glb, 11 % of the scan in 201 pieces, 97 % of it
+    cloth, none of them 3 % of the scan). Pieces said alike are said once, their shares summed.
     """
     from scipy.sparse.csgraph import connected_components
 
@@ -71,44 +77,64 @@ def unexplained_parts(points, faces, explained, joints, bone_names, *, min_share
     n = len(points)
     if far.sum() < min_share * n:
         return []
+    cloth = np.zeros(n, bool) if cloth is None else np.asarray(cloth, dtype=bool)
     A = scan_graph(points, faces)
     sub = A[far][:, far]
     n_comp, comp = connected_components(sub, directed=False)
     sizes = np.bincount(comp, minlength=n_comp)
+    far_index = np.flatnonzero(far)
     names = list(bone_names)
     at = lambda *bones: np.array([joints[names.index(b)] for b in bones if b in names])  # noqa: E731
     hands, hips, knees = at("hand_l", "hand_r"), at("thigh_l", "thigh_r"), at("calf_l", "calf_r")
     pelvis = at("pelvis")
     height = float(np.ptp(points[:, 1]))
     seat = level_surface(points, faces, far)
-    out = []
+    out = {}          # what was said -> the share of the scan it covers (said alike: summed)
     if seat is not None:
-        out.append(f"a flat, level surface {100 * seat[0]:.0f} cm above the floor ({1e4 * seat[1]:.0f} cm², a chair "
-                   "or a seat?) with the body on it: scan the person standing, with nothing under or against them")
+        out[f"a flat, level surface {100 * seat[0]:.0f} cm above the floor ({1e4 * seat[1]:.0f} cm², a chair "
+            "or a seat?) with the body on it: scan the person standing, with nothing under or against them"] = None
+    said = np.zeros(n, bool)  # the unexplained points a piece said above covers
+    drapery = ("loose cloth that stands off the body (drapery, a cloak or a wide skirt: its folds and hem){}: the "
+               "limbs under it cannot be seen, so their pose is a guess")
+
+    def say(what, members):
+        out[what] = out.get(what, 0) + len(members)
+        said[members] = True
+
     for c in np.argsort(-sizes):
         if sizes[c] < min_share * n:
             break
-        piece = points[np.flatnonzero(far)[comp == c]]
+        members = far_index[comp == c]
+        piece = points[members]
         centre = piece.mean(axis=0)
         span = float(np.linalg.norm(np.ptp(piece, axis=0)))
-        share = f"{100 * sizes[c] / n:.0f}% of the scan"
         near_hand = len(hands) and np.min(np.linalg.norm(piece[:, None] - hands[None], axis=2)) < 0.12
         horizontal = np.linalg.norm((centre - pelvis[0])[[0, 2]]) if len(pelvis) else 0.0
         low = len(hips) and centre[1] < hips[:, 1].mean() + 0.05 and (len(knees) == 0 or centre[1] > 0.1 * height)
+        draped = cloth[members].mean() >= DRAPED_SHARE
         if seat is not None and not near_hand:
             continue                                   # the chair, or the legs bent on it
         if near_hand and centre[1] > (knees[:, 1].mean() if len(knees) else 0.0):
-            out.append(f"a large object at the hands, {100 * span:.0f} cm across, {share}: scan the person "
-                       "without it")
+            say(f"a large object at the hands, {100 * span:.0f} cm across{{}}: scan the person without it", members)
         elif low and horizontal < 0.45:
-            out.append(f"something under and around the hips and thighs (a chair, a seat?), {share}: scan the "
-                       "person standing, with nothing under or against them")
+            say(drapery if draped else "something under and around the hips and thighs (a chair, a seat?){}: scan "
+                "the person standing, with nothing under or against them", members)
         elif horizontal > 0.3:
-            out.append(f"something beside the body (another person, an object?), {share}: crop the scan to one "
-                       "person")
+            say("something beside the body (another person, an object?){}: crop the scan to one person", members)
         else:
-            out.append(f"a part the body does not explain around the {_region(centre, joints, names)}, {share}")
-    return out
+            say(drapery if draped else f"a part the body does not explain around the {_region(centre, joints, names)}{{}}",
+                members)
+    rest = far & ~said
+    if seat is None and rest.sum() >= min_share * n and cloth[rest].mean() >= DRAPED_SHARE:
+        say(drapery, np.flatnonzero(rest))
+    share = lambda k: "" if k is None else f", {100 * k / n:.0f}% of the scan"  # noqa: E731
+    return [what.format(share(k)) for what, k in out.items()]
+
+
+#: a piece of the unexplained scan that is cloth over this share of it is loose drapery
+#: (:func:`unexplained_parts`); a chair or a held box a scan fuses with the body is labelled
+#: cloth too, but is said first by its seat or at the hands
+DRAPED_SHARE = 0.8
 
 
 #: a seat: a level (normal within 10° of up), flat (within 1 cm of one height) surface of at
