@@ -2,7 +2,8 @@
 
     python bench/bench_real.py [--only NAME ...] [--no-browser]
 
-Cases: the two Danish statues (photogrammetry, drapery, a plinth; bench/fetch_real.py), CGAL's
+Cases: the Danish statues (photogrammetry, drapery, a plinth; bench/fetch_real.py: the two
+standing draped ones, and a seated group and a bust the verdict must refuse), CGAL's
 ``man.off`` (height normalised to 1, so given ``--height 180``), and the files of
 bench/real_cases.py (built on first use into bench/data/built/): a Mixamo-like skinned GLB
 (armature scaled 0.01 and turned, inverse bind matrices; rigged with the mixamo skeleton), a
@@ -17,8 +18,9 @@ written as the CLI writes it. Columns:
   (the body's vertices known), ``lost``: body vertices removed with it, ``left``: support
   vertices left in the scan;
 - ``height``: the scan's height in metres after the support is removed;
-- ``fit``: mean scan-to-model distance and the quality verdict (a statue may fail it because
-  of its drapery: fitting under clothing is issue 14);
+- ``fit``: mean scan-to-model distance and the quality verdict, with its kind when it failed
+  (``not a person``, ``partial scan``; a draped statue may fail it because of its drapery:
+  fitting under clothing is issue 14);
 - ``overlay``: max and mean distance between each avatar vertex and its input vertex, both
   read *the way glTF viewers draw them* by :func:`viewer_positions` (pygltflib, node
   transforms and ``Σ w · (joint world × inverse bind) · v``; independent of the loader), for
@@ -62,6 +64,11 @@ CASES = (
     ("Maria.glb", REAL, {}, True),
     ("Maria.glb --height 165", REAL, {"height_cm": 165.0}, False),
     ("cgal-man.off --height 180", REAL, {"height_cm": 180.0}, False),
+    # the package's other two statues, for the verdicts that refuse them: a seated group, and
+    # a bust (0.51 m: no human height in any unit until told the file's unit)
+    ("Ugolino.ply", REAL, {}, True),
+    ("BustManWreath.ply", REAL, {}, True),
+    ("BustManWreath.ply --units m", REAL, {"units": "m"}, True),
 )
 
 
@@ -240,7 +247,7 @@ def run_case(name, folder, options, overlay, out: Path, truth, browser: bool, bl
         row["lost"] = int(t["n_body"] - np.count_nonzero(kept < t["n_body"]))
         row["left"] = int(np.count_nonzero(kept >= t["n_body"]))
     fit = pipeline.fit
-    row.update(fit_mm=fit.stats["mean_mm"], verdict="passed" if fit.passed else "failed")
+    row.update(fit_mm=fit.stats["mean_mm"], verdict=fit.verdict if fit.passed else f"failed ({fit.verdict})")
     rig = pipeline.rig
     avatar = out / (path.stem + ("-support" if options.get("keep_support") else "") + ".glb")
     write_avatar(avatar, pipeline.parts, scan.vertices, rig.joints)

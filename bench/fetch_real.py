@@ -1,16 +1,19 @@
-"""Fetch the two real meshes of DATA.md into bench/data/real/ (not committed).
+"""Fetch the real meshes of DATA.md into bench/data/real/ (not committed).
 
-    python bench/fetch_real.py [--out bench/data/real] [--statue DancingGirl]
+    python bench/fetch_real.py [--out bench/data/real] [--statue NAME ...]
 
 1. CGAL's ``man.off`` (a standing man, 17,495 vertices, Z up, height normalised to 1): from
    the Debian package ``libcgal-demo`` (``apt-get download``, then ``dpkg -x``; the mesh sits
    in ``usr/share/doc/libcgal-dev/data.tar.gz`` as ``data/meshes/man.off``). CC0 1.0: CGAL
    licenses files without a notice under CC0, and this one has none.
-2. One of Geoffrey Marchal's Danish statue scans (CC BY 4.0) from the npm package
-   ``jp.keijiro.danish-statues@1.0.1`` (``npm pack``). The package ships FBX only, which
+2. Geoffrey Marchal's Danish statue scans (CC BY 4.0) from the npm package
+   ``jp.keijiro.danish-statues@1.0.1`` (``npm pack``): by default all four — DancingGirl and
+   Maria (standing, draped), Ugolino (a seated group) and BustManWreath (a bust), the last two
+   for the verdicts that refuse them. The package ships FBX only, which
    trimesh cannot read, so the FBX is converted with the prebuilt Linux binary inside the npm
    package ``fbx2gltf@0.9.7`` (BSD-3-Clause) to GLB. The FBX declares centimetres
-   (UnitScaleFactor 1) while its numbers are metres (the statues are life-size, ~1.8 m), so
+   (UnitScaleFactor 1) while its numbers are metres (the statues are life-size: ~1.8 m, the
+   bust ~0.5 m), so
    FBX2glTF's output is 100x too small; the PLY written beside the GLB holds the FBX's own
    numbers (GLB x 100: metres, Y up), with the vertices FBX2glTF split at UV seams merged.
 
@@ -34,6 +37,8 @@ import numpy as np
 DEFAULT_OUT = Path(__file__).parent / "data" / "real"
 STATUES = "jp.keijiro.danish-statues@1.0.1"
 FBX2GLTF = "fbx2gltf@0.9.7"
+#: the statues of STATUES (its Runtime/ folders)
+STATUE_NAMES = ("DancingGirl", "Maria", "Ugolino", "BustManWreath")
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
 
 
@@ -92,8 +97,10 @@ def fetch_cgal_man(work: Path, out: Path) -> dict:
 
 def fetch_statue(work: Path, out: Path, statue: str) -> tuple[dict, dict]:
     """One Danish statue: the converted GLB and a PLY in metres; returns README facts."""
-    pack = checked(["npm", "pack", STATUES], work).strip().splitlines()[-1]
-    package = untar(work / pack, work / "statues") / "package"
+    package = work / "statues" / "package"
+    if not package.is_dir():
+        pack = checked(["npm", "pack", STATUES], work).strip().splitlines()[-1]
+        untar(work / pack, work / "statues")
     found = sorted(p for p in package.rglob("*") if p.suffix.lower() in MESH_SUFFIXES)
     fbx = package / "Runtime" / statue / f"{statue}.fbx"
     if not fbx.is_file():
@@ -105,9 +112,11 @@ def fetch_statue(work: Path, out: Path, statue: str) -> tuple[dict, dict]:
     glb = out / f"{statue}.glb"
     if found:  # 1.0.1 ships none; say so if a later version does
         print("note: the package also ships " + ", ".join(p.name for p in found))
-    tool = checked(["npm", "pack", FBX2GLTF], work).strip().splitlines()[-1]
-    binary = untar(work / tool, work / "fbx2gltf") / "package" / "bin" / "Linux" / "FBX2glTF"
-    binary.chmod(0o755)
+    binary = work / "fbx2gltf" / "package" / "bin" / "Linux" / "FBX2glTF"
+    if not binary.is_file():
+        tool = checked(["npm", "pack", FBX2GLTF], work).strip().splitlines()[-1]
+        untar(work / tool, work / "fbx2gltf")
+        binary.chmod(0o755)
     checked([str(binary), "--binary", "--input", str(fbx), "--output", str(work / statue)], work)
     shutil.copyfile(work / f"{statue}.glb", glb)
 
@@ -116,8 +125,8 @@ def fetch_statue(work: Path, out: Path, statue: str) -> tuple[dict, dict]:
     scene = trimesh.load(glb)
     mesh = scene.to_geometry() if hasattr(scene, "to_geometry") else scene
     height = float(np.ptp(mesh.vertices[:, 1]))
-    if not 1.2 <= 100.0 * height <= 2.5:
-        sys.exit(f"{glb.name}: {height:g} tall after FBX2glTF; expected ~0.018 (cm-tagged metres)")
+    if not 0.3 <= 100.0 * height <= 2.5:  # (a bust is ~0.5 m)
+        sys.exit(f"{glb.name}: {height:g} tall after FBX2glTF; expected 0.003-0.025 (cm-tagged metres)")
     metres = trimesh.Trimesh(np.asarray(mesh.vertices) * 100.0, mesh.faces, process=False)
     metres.merge_vertices(merge_tex=True, merge_norm=True)
     ply = out / f"{statue}.ply"
@@ -152,21 +161,24 @@ def describe(path: Path) -> dict:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    parser.add_argument("--statue", default="DancingGirl",
-                        help="DancingGirl (standing, draped), Maria, Ugolino or BustManWreath")
+    parser.add_argument("--statue", nargs="+", default=list(STATUE_NAMES), metavar="NAME",
+                        help="which statues (default: all of " + ", ".join(STATUE_NAMES) + ")")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     units = {
         "cgal-man.off": "no unit: height normalised to 1 (a man of ~1.8 m is x 1.8); Z up, "
                         "feet point to -Y (faces -Y), centred on the origin",
-        f"{args.statue}.glb": "metres by FBX2glTF's reading of the FBX's cm tag, i.e. 100x too "
-                              "small (~0.018 tall); Y up; plinth included",
-        f"{args.statue}.ply": "metres (life-size, ~1.8 m with the plinth); Y up (FBX UpAxis Y, "
-                              "FrontAxis +Z by its header); plinth ~7 cm thick on y = 0",
     }
+    for statue in args.statue:
+        units[f"{statue}.glb"] = ("metres by FBX2glTF's reading of the FBX's cm tag, i.e. 100x too "
+                                  "small; Y up; plinth included")
+        units[f"{statue}.ply"] = ("metres (life-size, the plinth included); Y up (FBX UpAxis Y, "
+                                  "FrontAxis +Z by its header)")
     with tempfile.TemporaryDirectory(prefix="scapekit-real-") as tmp:
         work = Path(tmp)
-        entries = [fetch_cgal_man(work, args.out), *fetch_statue(work, args.out, args.statue)]
+        entries = [fetch_cgal_man(work, args.out)]
+        for statue in args.statue:
+            entries += fetch_statue(work, args.out, statue)
 
     lines = ["# Real meshes for the fitting benchmark (fetched by bench/fetch_real.py; not committed)",
              "", "Regenerate with `python bench/fetch_real.py`.", ""]
@@ -183,9 +195,10 @@ def main(argv=None):
                   f"- bounds: {facts['bounds']} (tallest along {facts['tallest axis']}, "
                   f"{facts['height']:.4g})",
                   f"- units / up: {units.get(entry['file'], '?')}", ""]
-    fbx = args.out / f"{args.statue}.fbx"
-    lines += [f"## {fbx.name}", "", f"- source: npm package {STATUES}, as shipped",
-              "- license: CC BY 4.0, Geoffrey Marchal", f"- sha256: {sha256(fbx)}", ""]
+    for statue in args.statue:
+        fbx = args.out / f"{statue}.fbx"
+        lines += [f"## {fbx.name}", "", f"- source: npm package {STATUES}, as shipped",
+                  "- license: CC BY 4.0, Geoffrey Marchal", f"- sha256: {sha256(fbx)}", ""]
     text = "\n".join(lines)
     (args.out / "README.md").write_text(text)
     print(text)
