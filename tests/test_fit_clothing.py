@@ -61,6 +61,24 @@ def test_labels_find_a_loose_shirt_and_hair_and_leave_the_skin(template, dressed
     assert where[0] == "hair" and "torso" in where and "thighs" not in where
 
 
+def test_feet_are_said_to_be_clothed_when_shod_not_for_a_patch_under_the_sole(template):
+    """Labels made by hand on the template as M': the same cloth count under the soles alone (a
+    bare sole pressed flat) and around the whole feet (shoes)."""
+    from scapekit.fit.labels import UNSHOD_SHARE, feet_cloth_share, foot_vertices
+
+    rig = template.skeleton("game_engine")
+    W, names = rig.weights.toarray(), list(rig.bone_names)
+    feet = foot_vertices(W, names)
+    nearest = np.arange(template.n_verts)                       # the scan is M' itself
+    V = np.asarray(template.vertices)
+    sole = feet & (V[:, 1] < V[:, 1].min() + 0.01)
+    for cloth, said in ((sole, False), (feet, True)):
+        labels = np.where(cloth, GARMENT, SKIN).astype(np.int8)
+        assert cloth.sum() >= 0.01 * len(V)                     # both enough to be listed by count
+        assert (feet_cloth_share(labels, nearest, feet) >= UNSHOD_SHARE) is said
+        assert ("feet" in describe_garments(labels, nearest, W, names)) is said
+
+
 def test_a_garment_the_body_pokes_through_in_places_is_still_cloth(template, dressed):
     """A body swollen into a garment sticks out of it in places (a skirt's thighs): the rest of
     the garment is still cloth, so the asymmetric pairs can push the body back under it."""
@@ -207,6 +225,36 @@ def test_an_impossible_skeleton_fails_the_check_even_when_the_surface_fits(model
     quality = assess(_stats(), np.zeros(10), 1.0, 1.7, skeleton=report)  # a perfect surface fit
     assert not quality["passed"] and quality["verdict"] == "not a person"
     assert any("skeleton" in r and "upper arm / forearm" in r for r in quality["reasons"])
+
+
+def test_a_foot_turned_round_fails_the_check_and_a_bent_one_does_not(model):
+    """A draped statue's fit turned a foot ~170° about the shin under the hem; a foot on
+    tiptoe (60°) or a head turned to the shoulder (70°) is a living pose."""
+    from scapekit.fit.skeleton import ROTATION_LIMITS, turned_bones
+
+    names = list(model.bone_names)
+    pose = np.zeros((model.n_joints, 3))
+    pose[names.index("foot_l")] = np.radians([60.0, 0.0, 0.0])
+    pose[names.index("head")] = np.radians([0.0, 70.0, 0.0])
+    assert turned_bones(pose, names) == []
+    assert skeleton_report(model, np.zeros(model.n_components), pose=pose)["implausible"] == []
+    pose[names.index("foot_r")] = np.radians([0.0, 166.0, 0.0])
+    report = skeleton_report(model, np.zeros(model.n_components), pose=pose)
+    assert report["turned"] == report["implausible"] == [
+        f"foot (right) turned 166° from rest (a living one turns at most {ROTATION_LIMITS['foot']:.0f}°)"]
+    quality = assess(_stats(), np.zeros(10), 1.0, 1.7, skeleton=report)  # a perfect surface fit
+    assert not quality["passed"] and any("skeleton" in r and "foot (right) turned 166°" in r
+                                         for r in quality["reasons"])
+    # the same bones under another skeleton's names (Mixamo's), and the neck by its name
+    mixamo = ["mixamorig:" + b for b in ("Hips", "Spine", "Spine1", "Spine2", "Neck", "Head", "LeftShoulder",
+                                         "LeftArm", "LeftForeArm", "RightShoulder", "RightArm", "RightForeArm",
+                                         "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot")]
+    theta = np.zeros((len(mixamo), 3))
+    theta[mixamo.index("mixamorig:LeftFoot")] = [0.0, 0.0, np.radians(100.0)]
+    theta[mixamo.index("mixamorig:Neck")] = [np.radians(85.0), 0.0, 0.0]
+    assert turned_bones(theta, mixamo) == [
+        "neck turned 85° from rest (a living one turns at most 80°)",
+        "foot (left) turned 100° from rest (a living one turns at most 75°)"]
 
 
 def test_the_segment_prior_keeps_the_shape_step_inside_the_database(model, jm):

@@ -86,6 +86,18 @@ def test_floor_pairs_lift_every_vertex_below_the_floor_onto_it():
     assert (floor_pairs(V, 1.0, n_pairs=2).weight > 0).sum() == 2
 
 
+def _shod_body(model):
+    """The mean body, the same in shoes (its feet's soles pushed 18 mm down, the uppers 9 mm
+    out), and the faces."""
+    from scapekit.fit.labels import foot_vertices
+
+    body = np.asarray(model.body())
+    faces = np.asarray(model.faces)
+    feet = foot_vertices(model.weights, list(model.bone_names))
+    N = vertex_normals(body, faces)
+    return body, body + np.where(feet[:, None], np.where(N[:, 1:2] < -0.5, 0.018, 0.009) * N, 0.0), faces
+
+
 def test_a_shod_scan_raises_the_floor_and_a_bare_one_does_not(model):
     """Feet labelled cloth (shoes: the soles pushed 18 mm down, the uppers 9 mm out) move the
     floor to the scan's lowest point plus ``shoe_sole``, and a body sunk below it gets floor
@@ -94,13 +106,7 @@ def test_a_shod_scan_raises_the_floor_and_a_bare_one_does_not(model):
     from scapekit.fit.fit import _Fitter, initial_params
 
     options = FitOptions()
-    body = np.asarray(model.body())
-    faces = np.asarray(model.faces)
-    names = list(model.bone_names)
-    feet = np.isin(np.asarray(model.weights).argmax(axis=1),
-                   [names.index(b) for b in ("foot_l", "foot_r", "ball_l", "ball_r")])
-    N = vertex_normals(body, faces)
-    shod = body + np.where(feet[:, None], np.where(N[:, 1:2] < -0.5, 0.018, 0.009) * N, 0.0)
+    body, shod, faces = _shod_body(model)
     for scan, is_shod in ((shod, True), (body, False)):
         lift = -scan[:, 1].min()
         points = scan + [0.0, lift, 0.0]
@@ -113,6 +119,37 @@ def test_a_shod_scan_raises_the_floor_and_a_bare_one_does_not(model):
         fitter.pairs(sunk)
         floor = fitter.contact.weight[-options.n_floor_pairs:]
         assert bool(floor.any()) is is_shod  # the shod body 8 mm above the scan's lowest point: below 15
+
+
+def test_shoes_are_not_found_on_a_body_sunk_into_the_floor(model):
+    """The shod scan of the test above, with the body 12 mm below its lowest point instead of
+    18 mm above it: the scan's feet lie above the body's, as bare feet do over a sunk body."""
+    from scapekit.fit import FitOptions
+    from scapekit.fit.fit import SUNK_FEET, _Fitter, initial_params
+
+    _, shod, faces = _shod_body(model)
+    lift = -shod[:, 1].min()
+    points = shod + [0.0, lift, 0.0]
+    for drop, found in ((0.0, True), (0.018 + SUNK_FEET + 0.004, False)):
+        fitter = _Fitter(model, points, vertex_normals(points, faces), FitOptions(), {}, faces=faces)
+        params = initial_params(fitter.jm, len(fitter.pose_bones), translation=(0.0, lift - drop, 0.0),
+                                dtype=fitter.dtype)
+        fitter.relabel(params)
+        assert fitter.shod is found
+
+
+def test_shoes_are_found_with_hysteresis_and_once_taken_off_stay_off():
+    from scapekit.fit.fit import in_shoes
+    from scapekit.fit.labels import SHOD_SHARE, UNSHOD_SHARE
+
+    between = (SHOD_SHARE + UNSHOD_SHARE) / 2
+    assert in_shoes(False, False, SHOD_SHARE + 0.01, sunk=False)
+    assert not in_shoes(False, False, SHOD_SHARE + 0.01, sunk=True)       # sunk: bare feet above it
+    assert not in_shoes(False, False, between, sunk=False)                # not found yet ...
+    assert in_shoes(True, False, between, sunk=False)                     # ... but kept once found
+    assert in_shoes(True, False, between, sunk=True)
+    assert not in_shoes(True, False, UNSHOD_SHARE - 0.01, sunk=False)     # taken off
+    assert not in_shoes(False, True, 0.9, sunk=False)                     # and they stay off
 
 
 def test_standing_on_soles_shortens_the_body_by_the_sole_and_keeps_its_head(model):

@@ -43,7 +43,8 @@ from ..geometry import vertex_areas, vertex_normals
 from .contact import body_parts, floor_pairs, joined, self_contact_pairs
 from .correspondences import Pairs, compatible_pairs
 from .initial_pose import facing_yaws, pose_candidates, surface_centre
-from .labels import GARMENT, GARMENT_MM, GROW_MM, hand_weight, label_scan, scan_graph, signed_offsets
+from .labels import (GARMENT_MM, GROW_MM, SHOD_SHARE, UNSHOD_SHARE, feet_cloth_share, foot_vertices, hand_weight,
+                     label_scan, scan_graph, signed_offsets)
 from .report import fit_stats, self_intersection, unexplained_parts
 from .stage import surface_offsets
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
@@ -139,9 +140,10 @@ class FitOptions:
     #: soles, seeds 0-2): joints 10.5/10.2/10.4 -> 9.5/9.5/9.6 mm, 1/2L1 0.0527/0.0524/0.0520 ->
     #: 0.0498/0.0503/0.0497, heavy-plinth's knees 46/43/43 -> 35/23/29 mm, petite-a60-shorts'
     #: 44/38/37 -> 27/34/29 mm (the clothed T-pose character's 12/12/13 -> 21/18/18 mm: its
-    #: thighs were already short). A bare 1.9 m body not yet fitted at its first labels can
-    #: be taken for shod (bench_real.py's floor.ply: 1.52 -> 1.72 mm). None: shoes are not
-    #: told apart.
+    #: thighs were already short). When shoes are found and lost again is :func:`in_shoes`'
+    #: rule (a body sunk into the floor is not shod: bench_real.py's floor.ply, a bare 1.9 m
+    #: body, was taken for shod at its first labels, 1.52 -> 1.72 mm; with the rule 1.52).
+    #: None: shoes are not told apart.
     shoe_sole: float | None = 0.015
     n_floor_pairs: int = 128
 
@@ -156,6 +158,27 @@ def _pairs_arrays(pairs: Pairs, dtype, contact=None):
 
 #: starting poses whose overlap is within this share of the best one's are tried as well
 TIED_OVERLAP = 0.03
+#: the feet are not found shod while the body's soles are more than this (metres) below the
+#: scan's lowest point (:func:`in_shoes`)
+SUNK_FEET = 0.008
+
+
+def in_shoes(shod: bool, taken_off: bool, share: float, *, sunk: bool) -> bool:
+    """Whether the feet are shod after a labelling: when more than
+    :data:`~scapekit.fit.labels.SHOD_SHARE` of the scan nearest them is cloth (``share``,
+    :func:`~scapekit.fit.labels.feet_cloth_share`), and still until less than
+    :data:`~scapekit.fit.labels.UNSHOD_SHARE` is — hysteresis, since that share flickers about
+    one half on real shoes. Not while
+    the body is ``sunk`` into the floor (its soles more than :data:`SUNK_FEET` below the scan's
+    lowest point): the scan's bare feet then lie above the body's own, where they look like
+    cloth, while a body grown into shoes stands on their undersides (bench_real.py's floor.ply,
+    a bare 1.9 m body, was found shod at its first labels 12 mm sunk, 63 % of its feet's scan
+    cloth). Shoes once ``taken_off`` stay off."""
+    if shod:
+        return share >= UNSHOD_SHARE
+    return not taken_off and not sunk and share > SHOD_SHARE
+
+
 #: a trial's distances are truncated at this (metres) when trials are ranked (:func:`_two_way`)
 TRIAL_CAP = 0.05
 #: a fit whose garment and hair labels cover more than this share of the scan is fitted as
@@ -213,6 +236,7 @@ class _Fitter:
         self.bare_floor = lowest - options.floor_margin if options.floor_margin is not None and tall > 1.0 else None
         self.lowest = lowest
         self.shod = False  # the feet found in shoes (:meth:`relabel`): the floor rises by a sole
+        self.unshod = False  # ... and found bare again later (then they stay bare)
         self.rng = np.random.default_rng(options.seed)
         self.pose_init = pose_init
         self.height = float(np.ptp(model.body()[:, 1]))
@@ -245,8 +269,7 @@ class _Fitter:
         elif options.pair_density != "vertex":
             raise ValueError(f"pair_density {options.pair_density!r}: use 'vertex' or 'area'")
         self.parts = body_parts(model.weights, model.bone_names) if options.self_contact else None
-        heaviest = np.asarray(model.weights).argmax(axis=1)
-        self.feet = np.isin(heaviest, [i for i, b in enumerate(names) if b.startswith(("foot", "ball"))])
+        self.feet = foot_vertices(model.weights, names)
         self.contact = None  # the latest round's self-contact pairs (:meth:`pairs`)
         self._posed = None   # the last (parameters, posed body) of :meth:`posed`
         self._body_tree = None
@@ -325,9 +348,10 @@ class _Fitter:
         before = 0 if self.labels is None else int((self.labels > 0).sum())
         self.labels = labels if (labels > 0).any() else None
         if self.options.shoe_sole is not None and self.bare_floor is not None:
-            # shod: most of the scan nearest the body's feet is cloth
-            feet = self.feet[nearest]
-            self.shod = bool(feet.any() and np.mean(labels[feet] == GARMENT) > 0.5)
+            share = feet_cloth_share(labels, nearest, self.feet)
+            shod = in_shoes(self.shod, self.unshod, share, sunk=float(v[:, 1].min()) < self.lowest - SUNK_FEET)
+            self.unshod |= self.shod and not shod
+            self.shod = shod
         grew = int((labels > 0).sum()) > before + 0.002 * len(labels)
         return labels, grew
 
@@ -540,12 +564,12 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
                 and (round_ - options.label_from) % options.label_every == 0):
             had = fitter.labels
             labels, grew = fitter.relabel(params)
-            # the body had grown into the soles: shortened once. Lengthening it back when later
-            # labels no longer find the feet shod mended a misfit (bench_real.py's floor.ply:
-            # 1.72 -> 1.42 mm) but undid real shoes whose labels flicker (clothed bench, seed 0:
-            # 1/2L1 0.0498 -> 0.0523, shirt-trousers-a45 0.0505 -> 0.0654)
+            # the body had grown into the soles: shortened; lengthened back if the feet are
+            # found bare after all (a body not yet fitted at its first labels)
             if fitter.shod and not on_soles:
                 params, on_soles = fitter.stand_on_soles(params), True
+            elif on_soles and not fitter.shod:
+                params, on_soles = fitter.stand_on_soles(params, sign=-1.0), False
             if grew:  # two rounds in which the new cloth does not pull the body out
                 deflate, deflating = True, 1
             if grew or (had is not None and fitter.labels is None):
@@ -645,7 +669,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     garments = describe_garments(labels, nearest, model.weights, names)
     found = unexplained_parts(points, faces, explained, joints, names, cloth=labels > 0)
     quality = assess(stats, betas, scale, float(np.ptp(vertices[:, 1])), garments=garments,
-                     skeleton=skeleton_report(model, betas), found=found)
+                     skeleton=skeleton_report(model, betas, pose=full_pose), found=found)
     info["total_s"] = time.perf_counter() - tic
     frame = scan.frame
     return Fit(

@@ -44,8 +44,9 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-__all__ = ["SKIN", "GARMENT", "HAIR", "LABEL_NAMES", "GARMENT_MM", "GROW_MM", "MISFIT_BONES", "label_scan",
-           "signed_offsets", "scan_graph"]
+__all__ = ["SKIN", "GARMENT", "HAIR", "LABEL_NAMES", "GARMENT_MM", "GROW_MM", "MISFIT_BONES", "FOOT_BONES",
+           "SHOD_SHARE", "UNSHOD_SHARE", "label_scan", "signed_offsets", "scan_graph", "foot_vertices",
+           "feet_cloth_share"]
 
 SKIN, GARMENT, HAIR = 0, 1, 2
 LABEL_NAMES = ("skin", "garment", "hair")
@@ -59,8 +60,31 @@ GROW_MM = 6.0
 #: bones whose scan, lying on both sides of the body, marks a misfit rather than cloth (the
 #: module docstring says why the head alone)
 MISFIT_BONES = ("head",)
+#: bones whose skin weights make a body point part of a foot, for shoes
+FOOT_BONES = ("foot_l", "foot_r", "ball_l", "ball_r")
+#: the feet are in shoes when more than this share of the scan nearest them is garment
+#: (:func:`feet_cloth_share`), and are still, or are said to be (:func:`describe_garments`),
+#: down to :data:`UNSHOD_SHARE`: real shoes' share flickers about one half over a fit's
+#: labellings (``bench/bench_clothed.py``'s hands-hips-trousers at seed 0: 0.40, 0.47, 0.52,
+#: 0.47, 0.46), a bare foot's cloth is a patch under the sole (bench_real.py's floor.ply: 1.3 %
+#: of the scan, 0.11 of the feet's scan at its last labelling)
+SHOD_SHARE = 0.5
+UNSHOD_SHARE = 0.35
 #: bone name prefixes of the hands (never labelled cloth)
 HAND_BONES = ("hand", "thumb", "index", "middle", "ring", "pinky")
+
+
+def foot_vertices(weights, bone_names):
+    """Which body vertices are part of a foot: heaviest on one of :data:`FOOT_BONES`."""
+    feet = [i for i, b in enumerate(bone_names) if b in FOOT_BONES]
+    return np.isin(np.asarray(weights).argmax(axis=1), feet)
+
+
+def feet_cloth_share(labels, nearest, feet):
+    """The share of the scan vertices nearest the body's feet (``nearest``: each scan vertex's
+    nearest body vertex; ``feet``: :func:`foot_vertices`) that is garment; 0 with none."""
+    on_feet = np.asarray(feet)[np.asarray(nearest)]
+    return float(np.mean(np.asarray(labels)[on_feet] == GARMENT)) if on_feet.any() else 0.0
 
 
 def hand_weight(weights, bone_names):
@@ -241,14 +265,16 @@ def describe_garments(labels, nearest, model_weights, bone_names, *, min_share=0
     """Where the garments lie on the body, in words (e.g. ``["hair", "torso", "thighs"]``).
 
     Each garment vertex is put on a body region by its nearest model vertex's heaviest bone;
-    regions holding at least ``min_share`` of the scan are listed, head first, feet last.
+    regions holding at least ``min_share`` of the scan are listed, head first, feet last — the
+    feet only when shod, :data:`UNSHOD_SHARE` of the scan nearest them garment
+    (:func:`feet_cloth_share`), not a patch under a bare sole pressed flat.
     """
     labels = np.asarray(labels)
     regions = (("hair", None), ("torso", ("pelvis", "spine_01", "spine_02", "spine_03", "clavicle_l", "clavicle_r",
                                          "neck_01")),
                ("upper arms", ("upperarm_l", "upperarm_r")), ("forearms", ("lowerarm_l", "lowerarm_r")),
                ("thighs", ("thigh_l", "thigh_r")), ("shanks", ("calf_l", "calf_r")),
-               ("feet", ("foot_l", "foot_r", "ball_l", "ball_r")))
+               ("feet", FOOT_BONES))
     n = max(len(labels), 1)
     out = []
     if np.sum(labels == HAIR) >= min_share * n:
@@ -260,5 +286,7 @@ def describe_garments(labels, nearest, model_weights, bone_names, *, min_share=0
     bone = names[np.argmax(np.asarray(model_weights)[np.asarray(nearest)[cloth]], axis=1)]
     for region, bones in regions[1:]:
         if np.isin(bone, bones).sum() >= min_share * n:
+            if region == "feet" and feet_cloth_share(labels, nearest, foot_vertices(model_weights, names)) < UNSHOD_SHARE:
+                continue
             out.append(region)
     return out

@@ -9,14 +9,17 @@ side, and left / right of each segment. :func:`database_ranges` measures them ov
 database's bodies (their β, ``ShapeModel.training_betas``); the fit's shape step keeps β
 inside those ranges by a hinge prior (:func:`scapekit.fit.solver.solve_shape`'s
 ``segments``), and :func:`skeleton_report` tells the quality check when a fitted skeleton
-lies outside them anyway.
+lies outside them anyway — or when a joint is turned further than a living one turns
+(:data:`ROTATION_LIMITS`: feet, neck and head, which shoes, drapery and hair hide from the
+pairs: the fits of bench_real.py's draped statues turned a foot 93-177° about the shin, the
+bare and clothed benches' fits at most 17°).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RATIOS", "ratio_index", "database_ranges", "skeleton_report"]
+__all__ = ["RATIOS", "ROTATION_LIMITS", "ratio_index", "database_ranges", "turned_bones", "skeleton_report"]
 
 #: name -> (a, b, c, d): ratio |h_a − h_b| / |h_c − h_d| of bone heads (game_engine names;
 #: ``{s}`` is the side). The elbow is ``lowerarm``'s head, the knee ``calf``'s, the wrist
@@ -31,6 +34,12 @@ RATIOS = {
     "thigh, left / right": ("thigh_l", "calf_l", "thigh_r", "calf_r"),
     "shank, left / right": ("calf_l", "foot_l", "calf_r", "foot_r"),
 }
+#: the most a posable bone turns from the template's rest pose in a living body (degrees: the
+#: size of its rotation, about any axis), by game_engine name prefix — the range of motion of
+#: the joint at its head: the ankle (plantar flexion ~50° with inversion ~35°), the neck and
+#: the head (~80° of turn each at most). Only the joints the scan may hide from the pairs:
+#: shoulders, elbows, hips, knees and the spine move through most angles a fit can reach
+ROTATION_LIMITS = {"foot": 75.0, "neck": 80.0, "head": 80.0}
 #: the database's range is widened by this share of its span (plus ``MARGIN_ABS``) on each
 #: side: the prior leaves room for proportions at the edge of what the database holds.
 MARGIN = 0.1
@@ -87,13 +96,46 @@ def database_ranges(model):
     return cache["ranges"]
 
 
-def skeleton_report(model, betas, *, tolerance=0.03):
-    """The fitted skeleton's ratios and which lie outside the database's range.
+def turned_bones(pose, bone_names):
+    """The posable bones turned further than :data:`ROTATION_LIMITS` allow, in words.
+
+    Parameters
+    ----------
+    pose : (n_joints, 3) float array
+        θ: each bone's axis-angle rotation from the rest pose (``Fit.pose``).
+    bone_names : sequence of str
+        The model's bones (game_engine or an alias skeleton, :func:`~scapekit.fit.solver.pose_bones`).
+
+    Returns
+    -------
+    list of str
+        E.g. ``"foot (right) turned 166° from rest (a living one turns at most 75°)"``.
+    """
+    from .solver import pose_bones
+
+    names = list(bone_names)
+    angle = np.degrees(np.linalg.norm(np.asarray(pose, dtype=np.float64), axis=1))
+    out = []
+    for bone, generic in pose_bones(names):
+        limit = next((v for k, v in ROTATION_LIMITS.items() if generic.startswith(k)), None)
+        a = angle[names.index(bone)]
+        if limit is not None and a > limit:
+            side = {"_l": " (left)", "_r": " (right)"}.get(generic[-2:], "")
+            part = generic[:-2] if side else generic.replace("_01", "")
+            out.append(f"{part}{side} turned {a:.0f}° from rest (a living one turns at most {limit:.0f}°)")
+    return out
+
+
+def skeleton_report(model, betas, *, pose=None, tolerance=0.03):
+    """The fitted skeleton's ratios and which lie outside the database's range, and the bones
+    turned further than a living body turns.
 
     Parameters
     ----------
     model : ShapeModel
     betas : (n_components,) float array
+    pose : (n_joints, 3) float array, optional
+        θ, for :func:`turned_bones`.
     tolerance : float
         Slack (ratio units) beyond the widened range before a ratio counts as implausible
         (the fit's prior is a soft hinge).
@@ -101,15 +143,24 @@ def skeleton_report(model, betas, *, tolerance=0.03):
     Returns
     -------
     dict
-        ``ratios`` (name -> value), ``ranges`` (name -> [low, high]), ``implausible`` (list
-        of "name 1.52 (database 1.05–1.31)" strings); empty when the model has no ranges.
+        ``ratios`` (name -> value), ``ranges`` (name -> [low, high]), ``turned`` (the
+        :func:`turned_bones` list) and ``implausible`` (the ratios outside, as "name 1.52
+        (database 1.05–1.31)" strings, then ``turned``); without ``ratios`` and ``ranges``
+        when the model has no ranges.
     """
+    report = {}
+    bad = []
     ranges = database_ranges(model)
-    if ranges is None:
-        return {}
-    index, lo, hi, names = ranges
-    ratios = _ratios(_joints(model, betas), index)
-    bad = [f"{n} {r:.2f} (database {a:.2f}–{b:.2f})" for n, r, a, b in zip(names, ratios, lo, hi)
-           if r < a - tolerance or r > b + tolerance]
-    return {"ratios": dict(zip(names, map(float, ratios))),
-            "ranges": {n: [float(a), float(b)] for n, a, b in zip(names, lo, hi)}, "implausible": bad}
+    if ranges is not None:
+        index, lo, hi, names = ranges
+        ratios = _ratios(_joints(model, betas), index)
+        bad = [f"{n} {r:.2f} (database {a:.2f}–{b:.2f})" for n, r, a, b in zip(names, ratios, lo, hi)
+               if r < a - tolerance or r > b + tolerance]
+        report.update(ratios=dict(zip(names, map(float, ratios))),
+                      ranges={n: [float(a), float(b)] for n, a, b in zip(names, lo, hi)})
+    if pose is not None:
+        report["turned"] = turned_bones(pose, model.bone_names)
+        bad += report["turned"]
+    if report:
+        report["implausible"] = bad
+    return report

@@ -201,8 +201,9 @@ def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=())
       is far outside the database (RMS β > 2.5σ or any |β_c| > 8σ), the fitted body passes
       through itself (``stats["self_intersection"]`` above :data:`SELF_INTERSECTION_MAX`:
       limbs merged into each other, into drapery), the skeleton's proportions
-      are outside the database's range (``skeleton``: :func:`scapekit.fit.skeleton.skeleton_report`
-      — an impossible skeleton whose surface matches still fails), or the scale or height is
+      are outside the database's range or a foot, the neck or the head is turned further than
+      a living one turns (``skeleton``: :func:`scapekit.fit.skeleton.skeleton_report` — an
+      impossible skeleton whose surface matches still fails), or the scale or height is
       implausible.
 
     Parameters
@@ -255,8 +256,7 @@ def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=())
                        "merged into one, an arm sunk into the trunk): the body model does not explain this pose or "
                        "this drapery")
     if skeleton and skeleton.get("implausible"):
-        reasons.append("anatomically impossible skeleton, its proportions outside the body database: "
-                       + ", ".join(skeleton["implausible"]))
+        reasons.append("anatomically impossible skeleton: " + ", ".join(skeleton["implausible"]))
     if not 0.75 <= scale <= 1.33:
         reasons.append(f"global scale {scale:.2f} is implausible for a human body")
     if not 1.0 <= height <= 2.3:
