@@ -116,8 +116,7 @@ def test_a_shod_scan_raises_the_floor_and_a_bare_one_does_not(model):
         assert fitter.shod is is_shod
         assert np.isclose(fitter.floor, options.shoe_sole if is_shod else -options.floor_margin)
         sunk = initial_params(fitter.jm, len(fitter.pose_bones), translation=(0.0, lift - 0.01, 0.0), dtype=fitter.dtype)
-        fitter.pairs(sunk)
-        floor = fitter.contact.weight[-options.n_floor_pairs:]
+        floor = fitter.pairs(sunk).contact.weight[-options.n_floor_pairs:]
         assert bool(floor.any()) is is_shod  # the shod body 8 mm above the scan's lowest point: below 15
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
@@ -148,10 +149,18 @@ class FitOptions:
     n_floor_pairs: int = 128
 
 
-def _pairs_arrays(pairs: Pairs, dtype, contact=None):
+class RoundPairs(NamedTuple):
+    """A round's pairs (:meth:`_Fitter.pairs`): with the scan, and the contact pairs found at
+    the same body (self-contact, the raised floor; None when there are none)."""
+
+    scan: Pairs
+    contact: Pairs | None = None
+
+
+def _pairs_arrays(pairs: RoundPairs, dtype):
     """The solver's (model index, target, normal, weight) arrays: the scan pairs, then the
     contact pairs when there are any (:mod:`~scapekit.fit.contact`)."""
-    p = joined(pairs) if contact is None else joined(pairs, contact)
+    p = joined(pairs.scan) if pairs.contact is None else joined(pairs.scan, pairs.contact)
     return (jnp.asarray(p.model_index), jnp.asarray(p.target, dtype), jnp.asarray(p.normal, dtype),
             jnp.asarray(p.weight, dtype))
 
@@ -270,7 +279,6 @@ class _Fitter:
             raise ValueError(f"pair_density {options.pair_density!r}: use 'vertex' or 'area'")
         self.parts = body_parts(model.weights, model.bone_names) if options.self_contact else None
         self.feet = foot_vertices(model.weights, names)
-        self.contact = None  # the latest round's self-contact pairs (:meth:`pairs`)
         self._posed = None   # the last (parameters, posed body) of :meth:`posed`
         self._body_tree = None
         self.segments = None
@@ -308,21 +316,20 @@ class _Fitter:
             self._body_tree = cKDTree(v)
         return self._body_tree
 
-    def pairs(self, params, fraction=None, deflate=False):
+    def pairs(self, params, fraction=None, deflate=False, contact=True) -> RoundPairs:
         """The round's pairs; ``deflate``: cloth outside the body does not pull at all (the
         round after new labels, so the body shrinks back under the cloth it had swollen into).
-        The round's contact pairs are found too, at the same body, and kept in ``self.contact``
-        for the round's pose and shape solves: self-contact (``options.self_contact``) and, on
-        shod feet, the raised floor (``options.shoe_sole``)."""
+        With ``contact``, the round's contact pairs too, at the same body, for the round's pose
+        and shape solves: self-contact (``options.self_contact``) and, on shod feet, the raised
+        floor (``options.shoe_sole``); a trial's score needs the scan pairs only."""
         v, _ = self.posed(params)
         normals = vertex_normals(v, self.faces)
         contacts = []
-        if self.parts is not None:
+        if contact and self.parts is not None:
             contacts.append(self_contact_pairs(v, normals, *self.parts, n_pairs=self.options.n_contact_pairs))
-        if self.options.shoe_sole is not None:
+        if contact and self.options.shoe_sole is not None:
             contacts.append(floor_pairs(v, self.floor if self.shod else None, n_pairs=self.options.n_floor_pairs))
-        self.contact = joined(*contacts) if contacts else None
-        return compatible_pairs(
+        scan = compatible_pairs(
             v, normals, self.points, self.normals, self.rng,
             scan_tree=self.tree, n_model=self.options.n_model_pairs,
             n_scan=self.options.n_scan_pairs, fraction=fraction or self.options.fraction,
@@ -331,6 +338,7 @@ class _Fitter:
             floor=self.floor, model_density=self.model_density, scan_density=self.scan_density,
             model_tree=self.body_tree(params),
         )
+        return RoundPairs(scan, joined(*contacts) if contacts else None)
 
     @property
     def graph(self):
@@ -408,12 +416,12 @@ class _Fitter:
         """One ICP round's pose step; ``stiffness`` < 1 tightens the pose prior (coarse start)."""
         pairs = self.pairs(params, deflate=deflate)
         sigma = jnp.asarray(self.pose_sigma * stiffness, self.dtype)
-        params, _ = solve_pose(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype, self.contact),
+        params, _ = solve_pose(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype),
                                self.w_sparse, self.options.weights, self.options.pose_steps, sigma)
         return params, pairs
 
     def shape_round(self, params, pairs, prior_gain=1.0, damping=0.0):
-        return solve_shape(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype, self.contact),
+        return solve_shape(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype),
                            self.w_sparse, self.options.weights,
                            jnp.asarray(prior_gain, self.dtype), jnp.asarray(damping, self.dtype),
                            self.segments)
@@ -535,7 +543,7 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
             # β explains height and build, held close to the mean while pairs are rough
             params = fitter.shape_round(params, pairs, prior_gain=100.0)
         params["pose_mean"] = jnp.zeros_like(params["pose"])
-        score, share = _score(fitter.pairs(params))
+        score, share = _score(fitter.pairs(params, contact=False).scan)
         two_way = _two_way(fitter, fitter.posed(params)[0], tree=fitter.body_tree(params))
         history.append({"stage": "hypothesis", "yaw_deg": float(np.degrees(yaw)), "arms": arms,
                         "mean_pair_mm": score, "compatible": share, "two_way_mm": 1000 * two_way})
@@ -582,7 +590,7 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
         if gain != last_gain:
             settled, last_gain = round_, gain
         params = fitter.shape_round(params, pairs, prior_gain=gain, damping=options.shape_damping)
-        score, share = _score(pairs)
+        score, share = _score(pairs.scan)
         history.append({"stage": "fit", "round": round_, "mean_pair_mm": score, "compatible": share,
                         "scale": float(np.exp(params["log_scale"])), "prior_gain": gain})
         step(f"round {round_ + 1:2d}: {score:.2f} mm mean pair distance, "
