@@ -85,3 +85,59 @@ def test_rig_refuses_a_failed_fit_and_forced_rig_is_valid(model, sphere_path, tm
 def test_cli_rig_output_checked_before_work(tmp_path, sphere_path):
     r = _cli("rig", str(sphere_path), "-o", str(tmp_path / "missing" / "avatar.glb"))
     assert r.returncode == 2 and "does not exist" in r.stderr
+
+
+# ---------------------------------------------------------------------------------------
+# A low-poly mesh is measured on its surface, and its results are its own vertices'
+
+
+def test_a_coarse_mesh_is_measured_on_its_surface_subdivided_keeping_its_vertices_first():
+    from scapekit.fit.fit import SURFACE_EDGE, measured_surface
+    from scapekit.geometry import vertex_normals
+
+    coarse = trimesh.creation.icosphere(subdivisions=1, radius=0.3)     # edges ~20 cm
+    V, F = np.asarray(coarse.vertices), np.asarray(coarse.faces)
+    N = vertex_normals(V, F)
+    P, G, M = measured_surface(V, F, N)
+    assert len(P) > 20 * len(V) and np.array_equal(P[:len(V)], V) and np.array_equal(M[:len(V)], N)
+    edges = np.linalg.norm(P[G[:, [0, 1, 2]]] - P[G[:, [1, 2, 0]]], axis=2)
+    assert edges.max() <= SURFACE_EDGE + 1e-9
+    assert np.allclose(np.linalg.norm(M, axis=1), 1.0)
+    fine = trimesh.creation.icosphere(subdivisions=5, radius=0.3)        # edges ~1 cm
+    V, F = np.asarray(fine.vertices), np.asarray(fine.faces)
+    P, G, M = measured_surface(V, F, vertex_normals(V, F))
+    assert P is V and G is F
+
+
+def _low_poly_body(template, cell=0.05):
+    """The template's body by vertex clustering (each 5 cm cell's vertices merged into their
+    mean): some 1,200 vertices centimetres apart, as a low-poly character's."""
+    V = np.asarray(template.vertices)
+    key = np.floor(V / cell).astype(np.int64)
+    _, cluster = np.unique(key, axis=0, return_inverse=True)
+    cluster = cluster.ravel()
+    P = np.zeros((cluster.max() + 1, 3))
+    np.add.at(P, cluster, V)
+    P /= np.bincount(cluster)[:, None]
+    F = cluster[np.asarray(template.faces)]
+    F = F[(F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])]
+    _, first = np.unique(np.sort(F, axis=1), axis=0, return_index=True)   # each triangle once, wound as it was
+    return P, F[np.sort(first)]
+
+
+def test_a_low_poly_body_is_fitted_and_rigged_per_vertex(model, template, tmp_path):
+    from scapekit.rig import rig_scan
+
+    P, F = _low_poly_body(template)
+    path = tmp_path / "low-poly.ply"
+    trimesh.Trimesh(P, F, process=False).export(path)
+    scan = load_scan(path, units="m", up="y")
+    n = len(scan.vertices)
+    assert n < 2000 and np.median(scan.mesh.edges_unique_length) > 0.025
+    fit = fit_scan(scan, model, options=FitOptions(max_rounds=8, min_rounds=4))
+    assert fit.info["measured_points"] > 5 * n
+    assert len(fit.residuals) == len(fit.scan_labels) == n
+    assert fit.passed, fit.quality["reasons"]
+    assert fit.stats["body_coverage"] > 0.99     # the surface between its vertices counts (on them alone: 0.97)
+    rig = rig_scan(scan, fit, model)
+    assert rig.weights.shape == (n, model.n_joints)

@@ -303,3 +303,36 @@ def test_harmonic_weights_reject_bad_input(rig):
     with pytest.raises(BadInputError, match="scan_faces"):
         harmonic_weights(V, F + len(V), V, F, W)
 
+
+
+def test_a_joint_outside_the_body_stands_on_the_floor_under_its_child(model):
+    """The game_engine Root (on the floor between the heels: its coordinates on M' sum to 8.5
+    in absolute value) is placed at the pelvis, moved by the rest offset turned to the fit's
+    heading — not by the body's lean — and down to the scan's floor; the other joints keep eq. 6."""
+    from types import SimpleNamespace
+
+    from scapekit.rig.stage import OUTSIDE_L1, outside_joint_coordinates
+    from scapekit.rig.transfer import transfer_joint_coordinates
+
+    names = list(model.bone_names)
+    root, pelvis = names.index("Root"), names.index("pelvis")
+    R = np.asarray(model.joint_regressor)
+    assert np.abs(R[root]).sum() > OUTSIDE_L1 and (np.abs(np.delete(R, root, axis=0)).sum(axis=1) < OUTSIDE_L1).all()
+    yaw, lean = np.radians(60.0), np.radians(8.0)
+    heading = np.array([[np.cos(yaw), 0, np.sin(yaw)], [0, 1, 0], [-np.sin(yaw), 0, np.cos(yaw)]])
+    tilt = np.array([[1, 0, 0], [0, np.cos(lean), -np.sin(lean)], [0, np.sin(lean), np.cos(lean)]])
+    V = np.asarray(model.body()) @ heading.T + [0.3, 0.05, -0.2]
+    coords = transfer_joint_coordinates(V, model.faces, V, model.faces, model.joint_regressor)
+    offset = np.zeros((len(names), 3))
+    fit = SimpleNamespace(joints=coords @ V, rotation=heading @ tilt, scale=1.1)
+    before = coords.copy()
+    new_coords, new_offset = outside_joint_coordinates(coords, offset, fit, model, V)
+    assert np.array_equal(coords, before) and not offset.any()                  # its inputs are left as they were
+    joints = new_coords @ V + new_offset
+    rest = model.joints(np.zeros(model.n_components))
+    expected = joints[pelvis] + 1.1 * heading @ (rest[root] - rest[pelvis])
+    assert np.isclose(joints[root, 1], V[:, 1].min())
+    assert np.allclose(joints[root, [0, 2]], expected[[0, 2]], atol=1e-9)
+    assert np.array_equal(new_coords[root], coords[pelvis])
+    others = np.arange(len(names)) != root
+    assert np.allclose(joints[others], (coords @ V)[others])

@@ -608,6 +608,48 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
     return params, history, info
 
 
+#: a point cloud needs this many points to be fitted; a mesh with fewer vertices (a low-poly
+#: character has a few hundred) is fitted on its surface subdivided (:func:`measured_surface`;
+#: anny's 369-vertex ``notoes_collapse3pc``, bench/bench_lowpoly.py: on its vertices alone the
+#: surface fitted at 6.0 mm, the joints 20.3 mm from the template's own, the elbows and knees
+#: 20.6; on its surface 2.9, 19.3 and 17.7 mm), down to this many
+MIN_POINTS = 500
+MIN_VERTICES = 200
+#: a scan mesh whose median edge is longer than this (metres) — a low-poly artist mesh — is
+#: measured on its surface subdivided until no edge is (:func:`measured_surface`)
+SURFACE_EDGE = 0.025
+
+
+def measured_surface(points, faces, normals):
+    """The points a fitted scan mesh is measured on: its vertices, and on a coarse mesh (median
+    edge over :data:`SURFACE_EDGE`: a low-poly artist mesh) the surface between them too.
+
+    The coverage tests, the labels and the unexplained parts see a scan through its points; a
+    low-poly mesh's vertices lie centimetres apart, and the body's surface between them counted
+    as uncovered (anny's 615-vertex ``notoes_collapse5pc`` body: 87 % of the fitted body within
+    3 cm of a vertex, on a fit 3 mm from the surface; measured on its surface, 100 %). The fit
+    itself stays on the vertices (of a mesh with :data:`MIN_POINTS` of them): fitted on the
+    subdivided surface too, the elbows and knees of that mesh and of its 1,229-vertex sibling
+    landed farther from the template's own (bench/bench_lowpoly.py's truth, means of seeds
+    0-2: 16.7 mm against 13.0, 12.1 against 8.5; with the facets curved by Phong tessellation,
+    farther still). Midpoint
+    subdivision (trimesh's ``subdivide_to_size``) keeps the vertices first and in order, so the
+    results for the scan's own vertices are the first ``len(points)``; they keep their own
+    normals. A finer mesh is returned as it is.
+    """
+    faces = np.asarray(faces)
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]) if len(faces) else None
+    if edges is None or np.median(np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)) <= SURFACE_EDGE:
+        return points, faces, normals
+    import trimesh
+
+    V, F = trimesh.remesh.subdivide_to_size(points, faces, max_edge=SURFACE_EDGE, max_iter=12)
+    V = np.asarray(V, dtype=np.float64)
+    N = vertex_normals(V, F)
+    N[:len(points)] = normals
+    return V, np.asarray(F), N
+
+
 def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=None):
     """Fit the morphable model to a loaded scan (no landmarks) and assess the result.
 
@@ -635,9 +677,16 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     progress = as_progress(progress)
     model = model or load_or_build_model(progress=progress)
     points = np.asarray(scan.vertices, dtype=np.float64)
-    if len(points) < 500:
-        raise BadInputError(f"{scan.path}: {len(points)} points are too few to fit a body (need 500+)")
-    normals = None if scan.is_point_cloud else np.asarray(scan.normals, dtype=np.float64)
+    faces = None if scan.is_point_cloud else np.asarray(scan.faces)
+    normals = None if faces is None else np.asarray(scan.normals, dtype=np.float64)
+    least = MIN_POINTS if faces is None else MIN_VERTICES
+    if len(points) < least:
+        what = "points are" if faces is None else "vertices are"
+        raise BadInputError(f"{scan.path}: {len(points)} {what} too few to fit a body (need {least}+)")
+    n_scan = len(points)
+    surface = (points, faces, normals) if faces is None else measured_surface(points, faces, normals)
+    # the fit runs on the scan's own points, or on its surface when a mesh has too few vertices
+    sample = surface if n_scan < MIN_POINTS else (points, faces, normals)
     names = list(model.bone_names)
     pose_init = {}
     full = model.info.get("t_pose")
@@ -648,17 +697,20 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     if full is not None:
         pose_init["t-pose"] = np.asarray(full)[[names.index(b) for b, _ in pose_bones(names)]]
     tic = time.perf_counter()
-    tree = cKDTree(points)
+    tree = cKDTree(sample[0])
     options = options or FitOptions()
-    faces = None if scan.is_point_cloud else np.asarray(scan.faces)
-    params, history, info = fit_points(model, points, normals, options=options,
-                                       pose_init=pose_init, progress=progress, tree=tree, faces=faces)
+    params, history, info = fit_points(model, sample[0], sample[2], options=options, pose_init=pose_init,
+                                       progress=progress, tree=tree, faces=sample[1])
     jm = model.to_jax()
     pose_index = jnp.asarray([names.index(b) for b in info["pose_bones"]])
     vertices, joints = posed_model(jm, pose_index, params)
     vertices = np.asarray(vertices, dtype=np.float64)
     joints = np.asarray(joints, dtype=np.float64)
 
+    # measured on the scan's surface: a coarse mesh's between its vertices as well
+    if surface[0] is not sample[0]:
+        tree = cKDTree(surface[0])
+    points, faces, normals = surface
     offsets, nearest = surface_offsets(points, vertices, model.faces)
     residuals = np.abs(offsets)
     labels = np.zeros(len(points), np.int8)
@@ -679,6 +731,9 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     quality = assess(stats, betas, scale, float(np.ptp(vertices[:, 1])), garments=garments,
                      skeleton=skeleton_report(model, betas, pose=full_pose), found=found)
     info["total_s"] = time.perf_counter() - tic
+    if len(points) > n_scan:  # measured on the subdivided surface: the scan's own vertices come first
+        info["measured_points"] = len(points)
+        residuals, labels = residuals[:n_scan], labels[:n_scan]
     frame = scan.frame
     return Fit(
         pose=full_pose, betas=betas,

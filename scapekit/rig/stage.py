@@ -13,7 +13,13 @@ from ..errors import ScapekitError
 #: 2: every field stored by :class:`scapekit._stage.Stage` (``bone_names`` kept a tuple)
 SCHEMA_VERSION = 2
 
-__all__ = ["Rig", "rig_scan", "bone_tails", "clothed_joint_coordinates"]
+__all__ = ["Rig", "rig_scan", "bone_tails", "clothed_joint_coordinates", "outside_joint_coordinates", "OUTSIDE_L1"]
+
+#: a joint whose coordinates on M' (``ShapeModel.joint_regressor``) sum to more than this in
+#: absolute value lies outside the body (mean-value coordinates of an inside point are a convex
+#: combination, sum 1; the game_engine rig's Root at the floor: 8.5, the next, a finger: 1.19)
+#: and is placed by its child (:func:`outside_joint_coordinates`)
+OUTSIDE_L1 = 2.0
 
 
 @dataclass(frozen=True)
@@ -124,6 +130,43 @@ def clothed_joint_coordinates(coords, offset, labels, model_joints, scan_vertice
     return coords, offset
 
 
+def outside_joint_coordinates(coords, offset, fit, model, scan_vertices):
+    """Eq. 6 coordinates for the joints outside the body: each at its first child's joint, moved
+    by the rest offset between the two (the mean body's, turned to the fit's heading and
+    scaled as the fit), and down to the scan's floor (its lowest point).
+
+    Eq. 6 carries mean-value coordinates of points inside the surface. A joint outside it — the
+    game_engine rig's Root, on the floor between the heels — has coordinates far from a convex
+    combination (:data:`OUTSIDE_L1`), which amplify every difference between M' and the scan,
+    and M''s own such joint every odd β: on bench/bench_lowpoly.py's low-poly meshes the Root
+    landed up to 584 mm from the template's own by eq. 6 and 85 mm as M''s. A joint without an
+    inside child keeps M''s. Still linear in the scan (``coords @ V + offset``): reshaping
+    moves it with its child.
+    """
+    outside = np.flatnonzero(np.asarray(abs(model.joint_regressor).sum(axis=1)).ravel() > OUTSIDE_L1)
+    if not len(outside):
+        return coords, offset
+    coords, offset = coords.copy(), offset.copy()
+    parents = np.asarray(model.parents)
+    rest = model.joints(np.zeros(model.n_components))
+    floor = float(np.asarray(scan_vertices)[:, 1].min())
+    # the fit's heading alone (its turn about the vertical): a lean of the whole body, which the
+    # pose undoes, would swing a joint on the floor by as much as the lean times the leg's length
+    x = np.asarray(fit.rotation) @ [1.0, 0.0, 0.0]
+    yaw = np.arctan2(-x[2], x[0])
+    heading = np.array([[np.cos(yaw), 0.0, np.sin(yaw)], [0.0, 1.0, 0.0], [-np.sin(yaw), 0.0, np.cos(yaw)]])
+    for j in outside:
+        children = [c for c in np.flatnonzero(parents == j) if c not in outside]
+        if not children:
+            coords[j], offset[j] = 0.0, fit.joints[j]
+            continue
+        c = children[0]
+        coords[j] = coords[c]
+        offset[j] = offset[c] + fit.scale * heading @ (rest[j] - rest[c])
+        offset[j, 1] += floor - float(coords[j] @ np.asarray(scan_vertices)[:, 1] + offset[j, 1])
+    return coords, offset
+
+
 def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     """Carry the fitted model's skeleton and weights onto the scan.
 
@@ -165,6 +208,7 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
         face_index, bary = closest_triangle_barycentrics(V[cloth], fit.vertices, model.faces)[:2]
         body = np.einsum("bk,bkd->bd", bary, fit.vertices[model.faces[face_index]])
         coords, offset = clothed_joint_coordinates(coords, offset, labels, fit.joints, V, body)
+    coords, offset = outside_joint_coordinates(coords, offset, fit, model, V)
     joints = coords @ V + offset
     joints_s = time.perf_counter() - tic
 
