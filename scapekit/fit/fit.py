@@ -177,12 +177,11 @@ def in_shoes(shod: bool, taken_off: bool, share: float, *, sunk: bool) -> bool:
     :data:`~scapekit.fit.labels.SHOD_SHARE` of the scan nearest them is cloth (``share``,
     :func:`~scapekit.fit.labels.feet_cloth_share`), and still until less than
     :data:`~scapekit.fit.labels.UNSHOD_SHARE` is — hysteresis, since that share flickers about
-    one half on real shoes. Not while
-    the body is ``sunk`` into the floor (its soles more than :data:`SUNK_FEET` below the scan's
-    lowest point): the scan's bare feet then lie above the body's own, where they look like
-    cloth, while a body grown into shoes stands on their undersides (bench_real.py's floor.ply,
-    a bare 1.9 m body, was found shod at its first labels 12 mm sunk, 63 % of its feet's scan
-    cloth). Shoes once ``taken_off`` stay off."""
+    one half on real shoes. Not while the body is ``sunk`` into the floor (its soles more than
+    :data:`SUNK_FEET` below the scan's lowest point): the scan's bare feet then lie above the
+    body's own, where they look like cloth, while a body grown into shoes stands on their
+    undersides (bench_real.py's floor.ply, a bare 1.9 m body, was found shod at its first
+    labels 12 mm sunk, 63 % of its feet's scan cloth). Shoes once ``taken_off`` stay off."""
     if shod:
         return share >= UNSHOD_SHARE
     return not taken_off and not sunk and share > SHOD_SHARE
@@ -632,10 +631,9 @@ def measured_surface(points, faces, normals):
     subdivided surface too, the elbows and knees of that mesh and of its 1,229-vertex sibling
     landed farther from the template's own (bench/bench_lowpoly.py's truth, means of seeds
     0-2: 16.7 mm against 13.0, 12.1 against 8.5; with the facets curved by Phong tessellation,
-    farther still). Midpoint
-    subdivision (trimesh's ``subdivide_to_size``) keeps the vertices first and in order, so the
-    results for the scan's own vertices are the first ``len(points)``; they keep their own
-    normals. A finer mesh is returned as it is.
+    farther still). Midpoint subdivision (trimesh's ``subdivide_to_size``) keeps the vertices
+    first and in order, so the results for the scan's own vertices are the first
+    ``len(points)``; they keep their own normals. A finer mesh is returned as it is.
     """
     faces = np.asarray(faces)
     edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]) if len(faces) else None
@@ -664,7 +662,11 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     -------
     Fit
         With ``scan_labels`` (skin / garment / hair per scan vertex, from the exact signed
-        distance to M') and the verdict of :func:`scapekit.fit.stage.assess`.
+        distance to M') and the verdict of :func:`scapekit.fit.stage.assess`. A coarse mesh
+        (a low-poly character) is measured on its surface (:func:`measured_surface`), and one
+        of fewer than :data:`MIN_POINTS` vertices fitted on it too; ``residuals`` and
+        ``scan_labels`` are still its own vertices', and ``info["measured_points"]`` says how
+        many points were measured.
     """
     from ..assets import load_template
     from ..errors import BadInputError

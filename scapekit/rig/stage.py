@@ -170,7 +170,8 @@ def outside_joint_coordinates(coords, offset, fit, model, scan_vertices):
 def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     """Carry the fitted model's skeleton and weights onto the scan.
 
-    Joints by eq. 6 (mean-value coordinates of M' interpolated on the scan); weights by eq. 7
+    Joints by eq. 6 (mean-value coordinates of M' interpolated on the scan; a joint outside the
+    body, the Root on the floor, under its child: :func:`outside_joint_coordinates`); weights by eq. 7
     (harmonic interpolation on the scan, every scan vertex with a compatible point on M' paired:
     ``harmonic_weights(..., pairing="scan")``) or one of the baselines: ``method="barycentric"``
     (closest triangle of M') or ``"boneheat"`` (Baran & Popović 2007, from the scan and its
