@@ -92,7 +92,7 @@ def _closest_points_on_triangles(points, a, b, c):
 
 
 def compatible_projection(points, normals, vertices, faces, *, max_angle=60.0, max_distance=0.05,
-                          n_candidates=64):
+                          n_candidates=64, closest=None):
     """Each point's closest point on the triangles of a mesh whose normal is compatible with its own.
 
     The scan-side pairing of ``harmonic_weights(..., pairing="scan")``: the closest point of M'
@@ -111,6 +111,9 @@ def compatible_projection(points, normals, vertices, faces, *, max_angle=60.0, m
         Metres; a farther compatible point is no pair.
     n_candidates : int
         Nearest triangles examined when the closest one is incompatible.
+    closest : tuple, optional
+        ``closest_triangle_barycentrics(points, vertices, faces)``, if the caller has it (left
+        unchanged).
 
     Returns
     -------
@@ -138,11 +141,11 @@ def compatible_projection(points, normals, vertices, faces, *, max_angle=60.0, m
     vertices, faces = as_mesh(vertices, faces)
     min_cos = np.cos(np.radians(max_angle)) - 1e-12
     face_normals = triangle_normals(vertices, faces)
-    face_index, bary, distance = closest_triangle_barycentrics(points, vertices, faces)
+    face_index, bary, distance = closest or closest_triangle_barycentrics(points, vertices, faces)
     unit = np.linalg.norm(normals, axis=1) > 0
     cos = np.einsum("ij,ij->i", normals, face_normals[face_index])
     retry = np.flatnonzero(unit & (cos < min_cos) & (distance <= max_distance))
-    face_index, distance = face_index.copy(), distance.copy()
+    face_index, bary, distance = face_index.copy(), bary.copy(), distance.copy()  # (``closest`` is the caller's)
     distance[~(unit & (cos >= min_cos))] = np.inf
     if len(retry):
         k = int(min(n_candidates, len(faces)))
@@ -165,7 +168,7 @@ def compatible_projection(points, normals, vertices, faces, *, max_angle=60.0, m
 
 
 def _boundary_values(pairing, scan_vertices, scan_normals, model_vertices, model_faces, weights_in,
-                     *, max_angle, max_distance, n_candidates, cloth=None):
+                     *, max_angle, max_distance, n_candidates, cloth=None, closest=None):
     """The fixed scan vertices of eq. 7 and their weights: ``(boundary, values, n_pairs)``.
 
     ``"model"``: each model vertex's closest compatible scan vertex takes its weights (a scan
@@ -186,7 +189,7 @@ def _boundary_values(pairing, scan_vertices, scan_normals, model_vertices, model
     reach = max_distance if cloth is None else max(max_distance, cloth["reach"])
     face_index, bary, distance = compatible_projection(
         scan_vertices, scan_normals, model_vertices, model_faces, max_angle=max_angle,
-        max_distance=reach, n_candidates=64 if n_candidates is None else n_candidates)
+        max_distance=reach, n_candidates=64 if n_candidates is None else n_candidates, closest=closest)
     paired = face_index >= 0
     if cloth is None:
         paired &= distance <= max_distance

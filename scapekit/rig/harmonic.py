@@ -229,7 +229,7 @@ class HarmonicWeights:
 def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, model_weights, *,
                      pairing="model", max_angle=60.0, max_distance=0.05, n_candidates=None,
                      factorization="auto", scan_labels=None, head_joints=None, cloth_distance=0.15,
-                     under_angle=45.0, jump_ratio=3.0, free_rings=2):
+                     under_angle=45.0, jump_ratio=3.0, free_rings=2, closest=None):
     """Smooth skin weights on the scan by harmonic interpolation (eq. 7, Fig. 6 right).
 
     Parameters
@@ -268,6 +268,9 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
         Joints hair may be pinned to (default: none, so hair is pinned like a garment).
     cloth_distance, under_angle, jump_ratio, free_rings :
         The garment pinning tests (module docstring): metres, degrees, a ratio, rings.
+    closest : tuple, optional
+        ``"scan"`` pairing: ``closest_triangle_barycentrics(scan_vertices, model_vertices,
+        model_faces)``, if the caller has it (:func:`scapekit.rig.rig_scan` does).
 
     Returns
     -------
@@ -301,7 +304,8 @@ def harmonic_weights(scan_vertices, scan_faces, model_vertices, model_faces, mod
                                              jump_ratio=jump_ratio, rings=free_rings)
     boundary, values, n_pairs = _boundary_values(
         pairing, scan_vertices, scan_normals, model_vertices, model_faces, weights_in,
-        max_angle=max_angle, max_distance=max_distance, n_candidates=n_candidates, cloth=cloth)
+        max_angle=max_angle, max_distance=max_distance, n_candidates=n_candidates, cloth=cloth,
+        closest=closest)
 
     solver = HarmonicSolver(scan_vertices, scan_faces, boundary, factorization=factorization)
     t0 = time.perf_counter()

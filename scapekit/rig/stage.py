@@ -198,7 +198,11 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     tic = time.perf_counter()
     V, F = np.asarray(scan.vertices, dtype=np.float64), np.asarray(scan.faces)
     faces = F if len(F) else None
-    coords = transfer_joint_coordinates(V, faces, fit.vertices, model.faces, model.joint_regressor)
+    # each scan vertex's closest point on M', once: eq. 6, the cloth's body points and eq. 7 (or
+    # the barycentric baseline) all start from it
+    closest = closest_triangle_barycentrics(V, fit.vertices, model.faces)
+    coords = transfer_joint_coordinates(V, faces, fit.vertices, model.faces, model.joint_regressor,
+                                        closest=closest)
     # Where eq. 6 would put the joints on M' itself vs where the model puts them (its learned
     # correction and the skinning of the joints): carried over as a constant offset.
     offset = fit.joints - model.joint_regressor @ fit.vertices
@@ -206,7 +210,7 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     labels = labels if labels is not None and len(labels) == len(V) and np.any(labels > 0) else None
     if labels is not None:
         cloth = np.flatnonzero(labels > 0)
-        face_index, bary = closest_triangle_barycentrics(V[cloth], fit.vertices, model.faces)[:2]
+        face_index, bary = closest[0][cloth], closest[1][cloth]
         body = np.einsum("bk,bkd->bd", bary, fit.vertices[model.faces[face_index]])
         coords, offset = clothed_joint_coordinates(coords, offset, labels, fit.joints, V, body)
     coords, offset = outside_joint_coordinates(coords, offset, fit, model, V)
@@ -219,7 +223,7 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
     if method == "harmonic" and faces is not None:
         head = [i for i, b in enumerate(model.bone_names) if b in ("head", "neck_01")]
         result = harmonic_weights(V, F, fit.vertices, model.faces, model.weights, pairing="scan",
-                                  scan_labels=labels, head_joints=head)
+                                  scan_labels=labels, head_joints=head, closest=closest)
         weights, report = result.weights, dict(result.report)
     elif method == "boneheat" and faces is not None:
         tails = bone_tails(fit, model, joints, R, t)
@@ -228,7 +232,7 @@ def rig_scan(scan, fit, model, *, method="harmonic", throw=True) -> Rig:
                                    model_weights=model.weights)
         weights, report = result.weights, dict(result.report)
     else:
-        weights = barycentric_weights(V, fit.vertices, model.faces, model.weights)
+        weights = barycentric_weights(V, fit.vertices, model.faces, model.weights, closest=closest)
         method, report = "barycentric", {}
     report.update(joints_s=joints_s, weights_s=time.perf_counter() - tic)
     return Rig(bone_names=tuple(model.bone_names), parents=np.asarray(model.parents), joints=joints,

@@ -97,7 +97,7 @@ def closest_triangle_barycentrics(points, vertices, faces):
     return face_index, bary, np.sqrt(np.maximum(np.asarray(sqr, float).ravel(), 0.0))
 
 
-def interpolation_matrix(points, vertices, faces):
+def interpolation_matrix(points, vertices, faces, closest=None):
     """The sparse matrix that samples per-vertex values of a mesh at its closest points.
 
     Parameters
@@ -105,6 +105,8 @@ def interpolation_matrix(points, vertices, faces):
     points : (n, 3) float array
     vertices : (n_verts, 3) float array
     faces : (n_faces, 3) int array
+    closest : tuple, optional
+        ``closest_triangle_barycentrics(points, vertices, faces)``, if the caller has it.
 
     Returns
     -------
@@ -113,7 +115,7 @@ def interpolation_matrix(points, vertices, faces):
         barycentric interpolation of ``values`` (n_verts, ...) at each point's projection.
     distance : (n,) float array
     """
-    face_index, bary, distance = closest_triangle_barycentrics(points, vertices, faces)
+    face_index, bary, distance = closest or closest_triangle_barycentrics(points, vertices, faces)
     faces = np.asarray(faces)
     rows = np.repeat(np.arange(len(face_index)), 3)
     cols = faces[face_index].ravel()
@@ -123,7 +125,7 @@ def interpolation_matrix(points, vertices, faces):
 
 
 def transfer_joint_coordinates(scan_vertices, scan_faces, model_vertices, model_faces,
-                               model_coords, *, area_weighting="density"):
+                               model_coords, *, area_weighting="density", closest=None):
     """Mean-value coordinates of the joints carried from the fitted model to the scan (eq. 6).
 
     Parameters
@@ -151,6 +153,9 @@ def transfer_joint_coordinates(scan_vertices, scan_faces, model_vertices, model_
         other joints by up to ~3 cm (tests/test_rig.py measures both).
 
         ``"none"``: the interpolated coordinates alone (no area factor), then normalised.
+    closest : tuple, optional
+        ``closest_triangle_barycentrics(scan_vertices, model_vertices, model_faces)``, if the
+        caller has it (:func:`scapekit.rig.rig_scan` projects the scan once for eq. 6 and 7).
 
     Returns
     -------
@@ -184,7 +189,7 @@ def transfer_joint_coordinates(scan_vertices, scan_faces, model_vertices, model_
             # vertices no triangle uses carry no surface: give them the mean area
             model_area = np.where(model_area > 0, model_area, model_area[model_area > 0].mean())
         per_vertex = coords_in / model_area[None, :]
-    P, _ = interpolation_matrix(scan_vertices, model_vertices, model_faces)
+    P, _ = interpolation_matrix(scan_vertices, model_vertices, model_faces, closest)
     coords = np.ascontiguousarray((P @ per_vertex.T).T)  # (n_joints, n_scan_verts)
     if area_weighting != "none":
         coords *= scan_area[None, :] / scan_area.sum()
@@ -196,7 +201,7 @@ def transfer_joint_coordinates(scan_vertices, scan_faces, model_vertices, model_
     return coords / total
 
 
-def barycentric_weights(scan_vertices, model_vertices, model_faces, model_weights):
+def barycentric_weights(scan_vertices, model_vertices, model_faces, model_weights, *, closest=None):
     """Skin weights by closest-triangle barycentric interpolation (Fig. 6, left).
 
     Parameters
@@ -208,6 +213,9 @@ def barycentric_weights(scan_vertices, model_vertices, model_faces, model_weight
     model_faces : (n_faces, 3) int array
     model_weights : (n_verts, n_joints) float array or sparse matrix
         Skin weights of M' (``ShapeModel.weights``), rows summing to one.
+    closest : tuple, optional
+        ``closest_triangle_barycentrics(scan_vertices, model_vertices, model_faces)``, if the
+        caller has it.
 
     Returns
     -------
@@ -226,7 +234,7 @@ def barycentric_weights(scan_vertices, model_vertices, model_faces, model_weight
     model_vertices, model_faces = as_mesh(model_vertices, model_faces,
                                           names=("model_vertices", "model_faces"))
     weights = as_weights(model_weights, len(model_vertices), "model_weights")
-    P, _ = interpolation_matrix(scan_vertices, model_vertices, model_faces)
+    P, _ = interpolation_matrix(scan_vertices, model_vertices, model_faces, closest)
     return normalize_rows(np.asarray(P @ weights))
 
 
