@@ -20,6 +20,8 @@ import scapekit.database
 import scapekit.fit
 import scapekit.model
 import scapekit.reshape
+import scapekit.reshape.regression  # (scapekit.reshape imports its names when first used)
+import scapekit.reshape.stage
 import scapekit.rig
 import scapekit.synthetic
 from _stages import assert_same, assert_same_stage
