@@ -141,3 +141,16 @@ def test_a_low_poly_body_is_fitted_and_rigged_per_vertex(model, template, tmp_pa
     assert fit.stats["body_coverage"] > 0.99     # the surface between its vertices counts (on them alone: 0.97)
     rig = rig_scan(scan, fit, model)
     assert rig.weights.shape == (n, model.n_joints)
+
+
+def test_a_mesh_of_too_few_vertices_is_refused_saying_how_many_it_needs(template, tmp_path):
+    from scapekit.errors import BadInputError
+    from scapekit.fit.fit import MIN_VERTICES
+
+    P, F = _low_poly_body(template, cell=0.12)
+    path = tmp_path / "tiny.ply"
+    trimesh.Trimesh(P, F, process=False).export(path)
+    scan = load_scan(path, units="m", up="y")
+    assert len(scan.vertices) < MIN_VERTICES
+    with pytest.raises(BadInputError, match=rf"{len(scan.vertices)} vertices are too few to fit a body \(need {MIN_VERTICES}\+\)"):
+        fit_scan(scan)
