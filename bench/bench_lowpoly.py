@@ -30,8 +30,6 @@ Exit 1 when a case raises or a mesh is missing from the wheel.
 from __future__ import annotations
 
 import argparse
-import hashlib
-import subprocess
 import sys
 import tempfile
 import time
@@ -40,19 +38,14 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent / "tools"))
 from _truth import scored_joints  # noqa: E402
+from build_assets import WHEEL, WHEEL_SHA256, fetch_wheel, sha256  # noqa: E402  (the same wheel as the assets)
 
-WHEEL = "anny==0.6.2"
-WHEEL_SHA256 = "bad70bdc2be0dfa9880d60129c3a1339678f08f493184f637dc2825c3e27b8d2"
 MESHES = ("notoes", "notoes_collapse10pc", "notoes_collapse5pc", "notoes_collapse3pc")
 HINGES = ("lowerarm_l", "lowerarm_r", "calf_l", "calf_r")
-
-
-def fetch_wheel(dest: Path) -> Path:
-    subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "-q", WHEEL, "-d", str(dest)], check=True)
-    (wheel,) = dest.glob("anny-0.6.2-*.whl")
-    return wheel
 
 
 def truth_joints(mesh_vertices):
@@ -102,7 +95,7 @@ def main(argv=None) -> int:
             print(f"{args.wheel}: no such wheel; leave --wheel out to pip download {WHEEL}", file=sys.stderr)
             return 1
         wheel = args.wheel or fetch_wheel(Path(tmp))
-        digest = hashlib.sha256(wheel.read_bytes()).hexdigest()
+        digest = sha256(wheel)
         if digest != WHEEL_SHA256:
             print(f"{wheel}: sha256 {digest}, expected {WHEEL_SHA256}", file=sys.stderr)
             return 1

@@ -563,20 +563,17 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
     relabelled = -10
     settled, last_gain = -10, None
     deflating = 0
-    on_soles = False
     for round_ in range(options.max_rounds):
         deflate = deflating > 0
         deflating -= 1
         if (options.clothing and round_ >= options.label_from
                 and (round_ - options.label_from) % options.label_every == 0):
-            had = fitter.labels
+            had, was_shod = fitter.labels, fitter.shod
             labels, grew = fitter.relabel(params)
             # the body had grown into the soles: shortened; lengthened back if the feet are
             # found bare after all (a body not yet fitted at its first labels)
-            if fitter.shod and not on_soles:
-                params, on_soles = fitter.stand_on_soles(params), True
-            elif on_soles and not fitter.shod:
-                params, on_soles = fitter.stand_on_soles(params, sign=-1.0), False
+            if fitter.shod != was_shod:
+                params = fitter.stand_on_soles(params, sign=1.0 if fitter.shod else -1.0)
             if grew:  # two rounds in which the new cloth does not pull the body out
                 deflate, deflating = True, 1
             if grew or (had is not None and fitter.labels is None):
@@ -636,8 +633,10 @@ def measured_surface(points, faces, normals):
     ``len(points)``; they keep their own normals. A finer mesh is returned as it is.
     """
     faces = np.asarray(faces)
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]) if len(faces) else None
-    if edges is None or np.median(np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)) <= SURFACE_EDGE:
+    if not len(faces):
+        return points, faces, normals
+    sides = np.linalg.norm(points[faces] - points[np.roll(faces, -1, axis=1)], axis=2)  # each edge once per side
+    if np.median(sides) <= SURFACE_EDGE:
         return points, faces, normals
     import trimesh
 
@@ -688,7 +687,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     n_scan = len(points)
     surface = (points, faces, normals) if faces is None else measured_surface(points, faces, normals)
     # the fit runs on the scan's own points, or on its surface when a mesh has too few vertices
-    sample = surface if n_scan < MIN_POINTS else (points, faces, normals)
+    sample, sample_faces, sample_normals = surface if n_scan < MIN_POINTS else (points, faces, normals)
     names = list(model.bone_names)
     pose_init = {}
     full = model.info.get("t_pose")
@@ -699,10 +698,10 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     if full is not None:
         pose_init["t-pose"] = np.asarray(full)[[names.index(b) for b, _ in pose_bones(names)]]
     tic = time.perf_counter()
-    tree = cKDTree(sample[0])
+    tree = cKDTree(sample)
     options = options or FitOptions()
-    params, history, info = fit_points(model, sample[0], sample[2], options=options, pose_init=pose_init,
-                                       progress=progress, tree=tree, faces=sample[1])
+    params, history, info = fit_points(model, sample, sample_normals, options=options, pose_init=pose_init,
+                                       progress=progress, tree=tree, faces=sample_faces)
     jm = model.to_jax()
     pose_index = jnp.asarray([names.index(b) for b in info["pose_bones"]])
     vertices, joints = posed_model(jm, pose_index, params)
@@ -710,7 +709,7 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     joints = np.asarray(joints, dtype=np.float64)
 
     # measured on the scan's surface: a coarse mesh's between its vertices as well
-    if surface[0] is not sample[0]:
+    if surface[0] is not sample:
         tree = cKDTree(surface[0])
     points, faces, normals = surface
     offsets, nearest = surface_offsets(points, vertices, model.faces)

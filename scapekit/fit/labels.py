@@ -283,10 +283,11 @@ def describe_garments(labels, nearest, model_weights, bone_names, *, min_share=0
     if not cloth.any():
         return out
     names = np.asarray(bone_names)
-    bone = names[np.argmax(np.asarray(model_weights)[np.asarray(nearest)[cloth]], axis=1)]
+    heaviest = names[np.argmax(np.asarray(model_weights), axis=1)]          # per body vertex
+    bone = heaviest[np.asarray(nearest)[cloth]]
     for region, bones in regions[1:]:
         if np.isin(bone, bones).sum() >= min_share * n:
-            if region == "feet" and feet_cloth_share(labels, nearest, foot_vertices(model_weights, names)) < UNSHOD_SHARE:
+            if region == "feet" and feet_cloth_share(labels, nearest, np.isin(heaviest, FOOT_BONES)) < UNSHOD_SHARE:
                 continue
             out.append(region)
     return out

@@ -474,7 +474,7 @@ def _run_dask(scheduler, parts, todo, solved, names, out_dir, render, finish):
     client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
     try:
         # on every worker: a worker that dies takes one copy with it, the others keep theirs
-        shared = [client.scatter(parts, broadcast=True)]
+        shared = client.scatter(parts, broadcast=True)
         queue = iter(todo)
         pending = {}
         running = as_completed()
@@ -483,9 +483,9 @@ def _run_dask(scheduler, parts, todo, solved, names, out_dir, render, finish):
         def submit(i, result=None, joints=None):
             if result is None:
                 result, joints = solved(i)
-            future = client.submit(_export, shared[0], names[i], result.vertices, joints, str(out_dir), render,
+            future = client.submit(_export, shared, names[i], result.vertices, joints, str(out_dir), render,
                                    pure=False)
-            pending[future] = (i, result, joints, shared[0])
+            pending[future] = (i, result, joints, shared)
             running.add(future)
 
         # A worker lost mid-batch has its variants redone on the others by the scheduler (it
@@ -502,11 +502,11 @@ def _run_dask(scheduler, parts, todo, solved, names, out_dir, render, finish):
                 # registered the broadcast's other copies: "lose scattered data, which can't be
                 # recovered"), and every task that needed them was cancelled: scatter them
                 # again, once per loss, and redo those variants from their solved shapes
-                if used is shared[0]:
+                if used is shared:
                     rescattered += 1
                     if rescattered > _MAX_RESCATTERS:
                         raise
-                    shared[0] = client.scatter(parts, broadcast=True)
+                    shared = client.scatter(parts, broadcast=True)  # (submit reads the new one)
                 submit(i, result, joints)
                 continue
             finish(i, files, result)

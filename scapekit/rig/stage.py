@@ -152,9 +152,10 @@ def outside_joint_coordinates(coords, offset, fit, model, scan_vertices):
     floor = float(np.asarray(scan_vertices)[:, 1].min())
     # the fit's heading alone (its turn about the vertical): a lean of the whole body, which the
     # pose undoes, would swing a joint on the floor by as much as the lean times the leg's length
+    from scipy.spatial.transform import Rotation
+
     x = np.asarray(fit.rotation) @ [1.0, 0.0, 0.0]
-    yaw = np.arctan2(-x[2], x[0])
-    heading = np.array([[np.cos(yaw), 0.0, np.sin(yaw)], [0.0, 1.0, 0.0], [-np.sin(yaw), 0.0, np.cos(yaw)]])
+    heading = Rotation.from_euler("y", np.arctan2(-x[2], x[0])).as_matrix()
     for j in outside:
         children = [c for c in np.flatnonzero(parents == j) if c not in outside]
         if not children:
