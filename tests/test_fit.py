@@ -115,6 +115,27 @@ def test_pose_step_recovers_a_known_pose(model, jm, pose_index):
     assert np.abs(np.asarray(fitted) - v).max() < 1e-4
 
 
+def test_a_foot_past_its_range_of_motion_is_turned_back_onto_it_and_nothing_else_moves(model, pose_index):
+    """The pose step's answer is projected onto the joint limits: a foot the pairs turned 115°
+    round (a hem on the floor pulling at it) is turned back to its 75° about the same axis,
+    and every bone inside its range keeps its θ bit for bit."""
+    from scapekit.fit.skeleton import ROTATION_LIMITS, hold_in_range, solver_limits
+
+    names = [model.bone_names[int(i)] for i in pose_index]
+    limits = solver_limits(names)
+    assert np.degrees(limits[names.index("foot_l")]) == ROTATION_LIMITS["foot"] == 75.0
+    assert np.degrees(limits[names.index("head")]) == 80.0 and limits[names.index("thigh_l")] > 6.0
+    rng = np.random.default_rng(5)
+    pose = rng.normal(scale=0.3, size=(len(names), 3)).astype(np.float32)
+    axis = np.array([0.6, 0.8, 0.0], np.float32)
+    foot = names.index("foot_l")
+    pose[foot] = np.radians(115.0) * axis
+    held = np.asarray(hold_in_range(jnp.asarray(pose), jnp.asarray(limits, jnp.float32)))
+    np.testing.assert_allclose(held[foot], np.radians(75.0) * axis, rtol=1e-6)
+    inside = np.linalg.norm(pose, axis=1) <= limits
+    assert inside.sum() == len(names) - 1 and np.array_equal(held[inside], pose[inside])
+
+
 BETA_SCALE = 0.7
 
 

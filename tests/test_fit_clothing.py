@@ -242,6 +242,11 @@ def test_a_foot_turned_round_fails_the_check_and_a_bent_one_does_not(model):
     report = skeleton_report(model, np.zeros(model.n_components), pose=pose)
     assert report["turned"] == report["implausible"] == [
         f"foot (right) turned 166° from rest (a living one turns at most {ROTATION_LIMITS['foot']:.0f}°)"]
+    # the fit holds a foot at its limit: one held there was pulled further by the scan
+    pose[names.index("foot_r")] = np.radians([0.0, ROTATION_LIMITS["foot"] - 0.5, 0.0])
+    assert turned_bones(pose, names) == [
+        "foot (right) held at 74° from rest, as far as a living one turns, by a scan pulling it further"]
+    pose[names.index("foot_r")] = np.radians([0.0, 166.0, 0.0])
     quality = assess(_stats(), np.zeros(10), 1.0, 1.7, skeleton=report)  # a perfect surface fit
     assert not quality["passed"] and any("skeleton" in r and "foot (right) turned 166°" in r
                                          for r in quality["reasons"])

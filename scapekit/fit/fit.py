@@ -47,6 +47,7 @@ from .initial_pose import facing_yaws, pose_candidates, surface_centre
 from .labels import (GARMENT_MM, GROW_MM, SHOD_SHARE, UNSHOD_SHARE, feet_cloth_share, foot_vertices, hand_weight,
                      label_scan, scan_graph, signed_offsets)
 from .report import fit_stats, self_intersection, unexplained_parts
+from .skeleton import hold_in_range, solver_limits
 from .stage import surface_offsets
 from .solver import (FitWeights, initial_params, pose_bones, posed_model, solve_pose, solve_shape,
                      sparse_weights)
@@ -108,6 +109,9 @@ class FitOptions:
     cloth_scale: float = 0.008
     #: keep segment-length ratios inside the database's range (:mod:`scapekit.fit.skeleton`)
     segment_prior: bool = True
+    #: hold feet, neck and head inside a living body's range of motion (each pose step's
+    #: answer projected onto it, :func:`~scapekit.fit.skeleton.hold_in_range`)
+    joint_limits: bool = True
     #: after the starts, move the global scale's share of the size into β (the database's
     #: proportions for the scan's stature, :meth:`_Fitter.scale_into_shape`)
     scale_into_shape: bool = True
@@ -259,6 +263,9 @@ class _Fitter:
             else:
                 sigma.append([w.pose] * 3)
         self.pose_sigma = np.asarray(sigma)
+        self.pose_limit = None
+        if options.joint_limits:
+            self.pose_limit = jnp.asarray(solver_limits([b for _, b in bones]), self.dtype)
         index, value = sparse_weights(model.weights)
         self.w_sparse = (jnp.asarray(index), jnp.asarray(value, self.dtype))
         sample = np.random.default_rng(options.seed + 1)
@@ -417,6 +424,8 @@ class _Fitter:
         sigma = jnp.asarray(self.pose_sigma * stiffness, self.dtype)
         params, _ = solve_pose(self.jm, self.pose_index, params, _pairs_arrays(pairs, self.dtype),
                                self.w_sparse, self.options.weights, self.options.pose_steps, sigma)
+        if self.pose_limit is not None:
+            params = {**params, "pose": hold_in_range(params["pose"], self.pose_limit)}
         return params, pairs
 
     def shape_round(self, params, pairs, prior_gain=1.0, damping=0.0):

@@ -9,17 +9,20 @@ side, and left / right of each segment. :func:`database_ranges` measures them ov
 database's bodies (their β, ``ShapeModel.training_betas``); the fit's shape step keeps β
 inside those ranges by a hinge prior (:func:`scapekit.fit.solver.solve_shape`'s
 ``segments``), and :func:`skeleton_report` tells the quality check when a fitted skeleton
-lies outside them anyway — or when a joint is turned further than a living one turns
-(:data:`ROTATION_LIMITS`: feet, neck and head, which shoes, drapery and hair hide from the
-pairs: the fits of bench_real.py's draped statues turned a foot 93-177° about the shin, the
-bare and clothed benches' fits at most 17°).
+lies outside them anyway. Joints have a range of motion too (:data:`ROTATION_LIMITS`: feet,
+neck and head, which shoes, drapery and hair hide from the pairs): the pose step holds them
+inside it (:func:`solver_limits`, :func:`hold_in_range`), and the check fails a fit the scan
+pulled to that limit
+(:func:`turned_bones`). Without the hinge the fits of bench_real.py's draped statues turned a
+foot 93-177° about the shin; the bare and clothed benches' fits turn none past 17°.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RATIOS", "ROTATION_LIMITS", "ratio_index", "database_ranges", "turned_bones", "skeleton_report"]
+__all__ = ["RATIOS", "ROTATION_LIMITS", "AT_LIMIT", "solver_limits", "hold_in_range", "ratio_index", "database_ranges", "turned_bones",
+           "skeleton_report"]
 
 #: name -> (a, b, c, d): ratio |h_a − h_b| / |h_c − h_d| of bone heads (game_engine names;
 #: ``{s}`` is the side). The elbow is ``lowerarm``'s head, the knee ``calf``'s, the wrist
@@ -40,6 +43,9 @@ RATIOS = {
 #: the head (~80° of turn each at most). Only the joints the scan may hide from the pairs:
 #: shoulders, elbows, hips, knees and the spine move through most angles a fit can reach
 ROTATION_LIMITS = {"foot": 75.0, "neck": 80.0, "head": 80.0}
+#: the fit holds those bones at their limits (:func:`hold_in_range`); one within this much
+#: (degrees) of its limit is held there by the scan, pulling it further (:func:`turned_bones`)
+AT_LIMIT = 1.0
 #: the database's range is widened by this share of its span (plus ``MARGIN_ABS``) on each
 #: side: the prior leaves room for proportions at the edge of what the database holds.
 MARGIN = 0.1
@@ -96,8 +102,54 @@ def database_ranges(model):
     return cache["ranges"]
 
 
+def solver_limits(pose_bone_names):
+    """Each posed bone's range of motion for the fit (:func:`hold_in_range`), radians:
+    :data:`ROTATION_LIMITS` by game_engine name, and 2π (no limit) for the bones without one.
+
+    Why in the fit, not only in the check: where the scan hides a foot (a hem on the floor,
+    a shoe) its few pairs can turn it round — bench_real.py's draped statues turned a foot
+    93-177° — and a fit made anyway (``--force``) then rigs a foot turned round.
+
+    Parameters
+    ----------
+    pose_bone_names : sequence of str
+        The game_engine names of the posed bones (:func:`~scapekit.fit.solver.pose_bones`).
+    """
+    return np.array([np.radians(next((v for k, v in ROTATION_LIMITS.items() if b.startswith(k)), 360.0))
+                     for b in pose_bone_names])
+
+
+def hold_in_range(pose, limits):
+    """θ with each bone turned past its limit turned back onto it, about the same axis.
+
+    The projection of a projected Gauss–Newton method onto the box of joint limits: the pose
+    step (:func:`~scapekit.fit.solver.solve_pose`) solves freely and its answer is projected.
+    A bone inside its range is returned exactly as it was, so a fit that never reaches a limit
+    is the fit without limits, bit for bit (a hinge residual in the solve changed the fits of
+    the clothed bench by its rounding alone: the petite case stopped before its shoes were
+    found, knees 27 -> 44 mm).
+
+    Parameters
+    ----------
+    pose : (n_pose_bones, 3) float array
+        Axis-angle θ of the posed bones.
+    limits : (n_pose_bones,) float array
+        :func:`solver_limits`.
+    """
+    import jax.numpy as jnp
+
+    angle = jnp.linalg.norm(pose, axis=1)
+    past = angle > limits
+    return jnp.where(past[:, None], pose * (limits / jnp.where(past, angle, 1.0))[:, None], pose)
+
+
 def turned_bones(pose, bone_names):
-    """The posable bones turned further than :data:`ROTATION_LIMITS` allow, in words.
+    """The posable bones turned as far as :data:`ROTATION_LIMITS` allow or further, in words.
+
+    The fit holds those bones inside their limits (:func:`solver_limits`), so a fitted bone
+    within :data:`AT_LIMIT` of its limit is one the scan pulled further, as a hem or a shoe
+    does a foot the body under it cannot explain; beyond it, one fitted without the limits
+    (``FitOptions(joint_limits=False)``).
 
     Parameters
     ----------
@@ -109,7 +161,9 @@ def turned_bones(pose, bone_names):
     Returns
     -------
     list of str
-        E.g. ``"foot (right) turned 166° from rest (a living one turns at most 75°)"``.
+        E.g. ``"foot (right) turned 166° from rest (a living one turns at most 75°)"``, or for
+        a bone the fit held at its limit ``"foot (right) held at 75° from rest, as far as a
+        living one turns, by a scan pulling it further"``.
     """
     from .solver import pose_bones
 
@@ -119,10 +173,15 @@ def turned_bones(pose, bone_names):
     for bone, generic in pose_bones(names):
         limit = next((v for k, v in ROTATION_LIMITS.items() if generic.startswith(k)), None)
         a = angle[names.index(bone)]
-        if limit is not None and a > limit:
-            side = {"_l": " (left)", "_r": " (right)"}.get(generic[-2:], "")
-            part = generic[:-2] if side else generic.replace("_01", "")
+        if limit is None or a <= limit - AT_LIMIT:
+            continue
+        side = {"_l": " (left)", "_r": " (right)"}.get(generic[-2:], "")
+        part = generic[:-2] if side else generic.replace("_01", "")
+        if a > limit + AT_LIMIT:
             out.append(f"{part}{side} turned {a:.0f}° from rest (a living one turns at most {limit:.0f}°)")
+        else:
+            out.append(f"{part}{side} held at {a:.0f}° from rest, as far as a living one turns, by a scan "
+                       "pulling it further")
     return out
 
 
