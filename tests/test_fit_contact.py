@@ -137,7 +137,7 @@ def test_shoes_are_not_found_on_a_body_sunk_into_the_floor(model):
         assert fitter.shod is found
 
 
-def test_shoes_are_found_with_hysteresis_and_once_taken_off_stay_off():
+def test_shoes_are_found_with_hysteresis_on_a_rising_share_and_once_taken_off_stay_off():
     from scapekit.fit.fit import in_shoes
     from scapekit.fit.labels import SHOD_SHARE, UNSHOD_SHARE
 
@@ -149,6 +149,10 @@ def test_shoes_are_found_with_hysteresis_and_once_taken_off_stay_off():
     assert in_shoes(True, False, between, sunk=True)
     assert not in_shoes(True, False, UNSHOD_SHARE - 0.01, sunk=False)     # taken off
     assert not in_shoes(False, True, 0.9, sunk=False)                     # and they stay off
+    # a share falling since the last labelling is a body rising out of the floor, not a shoe
+    assert not in_shoes(False, False, SHOD_SHARE + 0.01, sunk=False, previous=SHOD_SHARE + 0.1)
+    assert in_shoes(False, False, SHOD_SHARE + 0.01, sunk=False, previous=SHOD_SHARE - 0.1)
+    assert in_shoes(True, False, between, sunk=False, previous=0.9)       # kept while it falls, once found
 
 
 def test_standing_on_soles_shortens_the_body_by_the_sole_and_keeps_its_head(model):

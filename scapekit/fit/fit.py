@@ -176,7 +176,7 @@ TIED_OVERLAP = 0.03
 SUNK_FEET = 0.008
 
 
-def in_shoes(shod: bool, taken_off: bool, share: float, *, sunk: bool) -> bool:
+def in_shoes(shod: bool, taken_off: bool, share: float, *, sunk: bool, previous: float | None = None) -> bool:
     """Whether the feet are shod after a labelling: when more than
     :data:`~scapekit.fit.labels.SHOD_SHARE` of the scan nearest them is cloth (``share``,
     :func:`~scapekit.fit.labels.feet_cloth_share`), and still until less than
@@ -185,10 +185,17 @@ def in_shoes(shod: bool, taken_off: bool, share: float, *, sunk: bool) -> bool:
     :data:`SUNK_FEET` below the scan's lowest point): the scan's bare feet then lie above the
     body's own, where they look like cloth, while a body grown into shoes stands on their
     undersides (bench_real.py's floor.ply, a bare 1.9 m body, was found shod at its first
-    labels 12 mm sunk, 63 % of its feet's scan cloth). Shoes once ``taken_off`` stay off."""
+    labels 12 mm sunk, 63 % of its feet's scan cloth). Nor while that share is falling
+    (``previous``: the share at the labelling before): a body rising out of the floor sheds
+    the bare feet's false cloth over the rounds, while the body shrinks away from a real shoe
+    and its share grows (the same floor.ply at ``--seed 6``, 0.68 -> 0.58 -> 0.52 cloth as the
+    body rose from 15 to 7 mm sunk, was found shod at the last; the clothed bench's shoes rose
+    to their detection, 0.40 -> 0.51, 0.47 -> 0.52, 0.49 -> 0.56). Shoes once ``taken_off``
+    stay off."""
     if shod:
         return share >= UNSHOD_SHARE
-    return not taken_off and not sunk and share > SHOD_SHARE
+    rising = previous is None or share >= previous
+    return not taken_off and not sunk and rising and share > SHOD_SHARE
 
 
 #: a trial's distances are truncated at this (metres) when trials are ranked (:func:`_two_way`)
@@ -364,9 +371,10 @@ class _Fitter:
         before = 0 if self.labels is None else int((self.labels > 0).sum())
         self.labels = labels if (labels > 0).any() else None
         if self.options.shoe_sole is not None and self.bare_floor is not None:
-            share = self.feet_share = feet_cloth_share(labels, nearest, self.feet)
+            previous, share = self.feet_share, feet_cloth_share(labels, nearest, self.feet)
+            self.feet_share = share
             self.sunk = self.lowest - float(v[:, 1].min())
-            shod = in_shoes(self.shod, self.unshod, share, sunk=self.sunk > SUNK_FEET)
+            shod = in_shoes(self.shod, self.unshod, share, sunk=self.sunk > SUNK_FEET, previous=previous)
             self.unshod |= self.shod and not shod
             self.shod = shod
         grew = int((labels > 0).sum()) > before + 0.002 * len(labels)
