@@ -256,8 +256,8 @@ class _Fitter:
         self.lowest = lowest
         self.shod = False  # the feet found in shoes (:meth:`relabel`): the floor rises by a sole
         self.unshod = False  # ... and found bare again later (then they stay bare)
-        self.feet_share = None  # at the last labels: the share of the scan nearest the feet that is cloth,
-        self.sunk = None  # and how far (m) the body's soles were below the scan's lowest point
+        self.feet_share = None  # at the last labels: the share of the scan nearest the feet that is
+        self.sunk = None  # cloth, and how far (m) the body's soles were below the scan's lowest point
         self.rng = np.random.default_rng(options.seed)
         self.pose_init = pose_init
         self.height = float(np.ptp(model.body()[:, 1]))
@@ -600,7 +600,8 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
                 relabelled, stalled, previous = round_, 0, np.inf  # the weights changed: start afresh
             history.append({"stage": "labels", "round": round_, "garment": float(np.mean(labels == 1)),
                             "hair": float(np.mean(labels == 2)), "shod": fitter.shod,
-                            "feet_cloth": fitter.feet_share, "sunk_mm": None if fitter.sunk is None else 1000 * fitter.sunk})
+                            "feet_cloth": fitter.feet_share,
+                            "sunk_mm": None if fitter.sunk is None else 1000 * fitter.sunk})
         # coarse to fine: a stiff skeleton first, so the body turns and scales as a whole
         params, pairs = fitter.pose_round(params, stiffness=min(1.0, 0.4 + 0.15 * round_), deflate=deflate)
         gain = beta_prior_gain(options, round_, fitter.labels)

@@ -12,17 +12,17 @@ inside those ranges by a hinge prior (:func:`scapekit.fit.solver.solve_shape`'s
 lies outside them anyway. Joints have a range of motion too (:data:`ROTATION_LIMITS`: feet,
 neck and head, which shoes, drapery and hair hide from the pairs): the pose step holds them
 inside it (:func:`solver_limits`, :func:`hold_in_range`), and the check fails a fit the scan
-pulled to that limit
-(:func:`turned_bones`). Without the hinge the fits of bench_real.py's draped statues turned a
-foot 93-177° about the shin; the bare and clothed benches' fits turn none past 17°.
+pulled to that limit (:func:`turned_bones`). Without the limits the fits of bench_real.py's
+draped statues turned a foot 93-177° about the shin; the bare and clothed benches' fits turn
+none past 17°.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RATIOS", "ROTATION_LIMITS", "AT_LIMIT", "solver_limits", "hold_in_range", "ratio_index", "database_ranges", "turned_bones",
-           "skeleton_report"]
+__all__ = ["RATIOS", "ROTATION_LIMITS", "AT_LIMIT", "solver_limits", "hold_in_range", "ratio_index",
+           "database_ranges", "turned_bones", "skeleton_report"]
 
 #: name -> (a, b, c, d): ratio |h_a − h_b| / |h_c − h_d| of bone heads (game_engine names;
 #: ``{s}`` is the side). The elbow is ``lowerarm``'s head, the knee ``calf``'s, the wrist
