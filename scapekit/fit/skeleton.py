@@ -115,8 +115,12 @@ def solver_limits(pose_bone_names):
     pose_bone_names : sequence of str
         The game_engine names of the posed bones (:func:`~scapekit.fit.solver.pose_bones`).
     """
-    return np.array([np.radians(next((v for k, v in ROTATION_LIMITS.items() if b.startswith(k)), 360.0))
-                     for b in pose_bone_names])
+    return np.radians([_rotation_limit(b) or 360.0 for b in pose_bone_names])
+
+
+def _rotation_limit(generic):
+    """:data:`ROTATION_LIMITS`' degrees for a bone by its game_engine name; None without one."""
+    return next((v for k, v in ROTATION_LIMITS.items() if generic.startswith(k)), None)
 
 
 def hold_in_range(pose, limits):
@@ -171,7 +175,7 @@ def turned_bones(pose, bone_names):
     angle = np.degrees(np.linalg.norm(np.asarray(pose, dtype=np.float64), axis=1))
     out = []
     for bone, generic in pose_bones(names):
-        limit = next((v for k, v in ROTATION_LIMITS.items() if generic.startswith(k)), None)
+        limit = _rotation_limit(generic)
         a = angle[names.index(bone)]
         if limit is None or a <= limit - AT_LIMIT:
             continue

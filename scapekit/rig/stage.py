@@ -148,7 +148,7 @@ def outside_joint_coordinates(coords, offset, fit, model, scan_vertices):
         return coords, offset
     coords, offset = coords.copy(), offset.copy()
     parents = np.asarray(model.parents)
-    rest = model.joints(np.zeros(model.n_components))
+    rest = model.joints()                            # the mean body's
     floor = float(np.asarray(scan_vertices)[:, 1].min())
     # the fit's heading alone (its turn about the vertical): a lean of the whole body, which the
     # pose undoes, would swing a joint on the floor by as much as the lean times the leg's length
