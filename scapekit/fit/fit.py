@@ -43,7 +43,7 @@ from .._progress import as_progress, steps
 from ..geometry import vertex_areas, vertex_normals
 from .contact import body_parts, floor_pairs, joined, self_contact_pairs
 from .correspondences import Pairs, compatible_pairs
-from .initial_pose import facing_yaws, pose_candidates, surface_centre
+from .initial_pose import facing_yaws, mixed_arms, pose_candidates, surface_centre
 from .labels import (GARMENT_MM, GROW_MM, SHOD_SHARE, UNSHOD_SHARE, feet_cloth_share, foot_vertices, hand_weight,
                      label_scan, scan_graph, signed_offsets)
 from .report import fit_stats, self_intersection, unexplained_parts
@@ -529,12 +529,17 @@ def _ranked_starts(fitter, model, yaws, options, history):
     """``(yaw, pose name)`` starts to try: per facing the pose with the best overlap, the next
     one when its overlap is within :data:`TIED_OVERLAP` of it, and the rest pose."""
     extra = {k: v for k, v in fitter.pose_init.items() if k != "t-pose"}
-    candidates = pose_candidates(model, pose_bones(list(model.bone_names)), fitter.pose_init.get("t-pose"),
+    bones = pose_bones(list(model.bone_names))
+    candidates = pose_candidates(model, bones, fitter.pose_init.get("t-pose"),
                                  names=options.hypotheses, legs_apart=options.legs_apart)
     fitter.pose_init.update(candidates)
     starts = []
     for yaw in yaws:
         ranked = sorted((_overlap(fitter, yaw, fitter.pose_init[n]), n) for n in (*candidates, *extra))
+        # and starts with the two arms posed apart (one hand on a hip, the other hanging)
+        mixed = mixed_arms(fitter.pose_init, [n for _, n in ranked], bones, lambda pose: _overlap(fitter, yaw, pose))
+        fitter.pose_init.update({name: pose for name, (pose, _) in mixed.items()})
+        ranked = sorted([*ranked, *((score, name) for name, (_, score) in mixed.items())])
         history.append({"stage": "starts", "yaw_deg": float(np.degrees(yaw)),
                         "overlap_mm": {n: 1000 * o for o, n in ranked}})
         starts.append((yaw, ranked[0][1]))
