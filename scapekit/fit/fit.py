@@ -43,7 +43,7 @@ from .._progress import as_progress, steps
 from ..geometry import vertex_areas, vertex_normals
 from .contact import body_parts, floor_pairs, joined, self_contact_pairs
 from .correspondences import Pairs, compatible_pairs
-from .initial_pose import facing_yaws, mixed_arms, pose_candidates, surface_centre
+from .initial_pose import facing_yaws, pose_candidates, surface_centre
 from .labels import (GARMENT_MM, GROW_MM, SHOD_SHARE, UNSHOD_SHARE, feet_cloth_share, foot_vertices, hand_weight,
                      label_scan, scan_graph, signed_offsets)
 from .report import fit_stats, self_intersection, unexplained_parts
@@ -211,9 +211,11 @@ def _two_way(fitter, v, cap=TRIAL_CAP, tree=None):
     body vertices ``v`` and the scan, over the fixed samples of each: how a trial is ranked.
     The pairs' own mean distance would favour a body that pairs with less of the scan (arms
     down beside a T-pose's sleeves: its pairs are few, and near)."""
-    d_model = np.minimum(fitter.tree.query(v[fitter.model_sample], distance_upper_bound=cap)[0], cap)
+    # (on every core, the same answer: ranking the starts makes one of these per candidate, and
+    # the body's samples, far from a 100K-vertex scan, cost 13 ms on one core, 7 on two)
+    d_model = np.minimum(fitter.tree.query(v[fitter.model_sample], distance_upper_bound=cap, workers=-1)[0], cap)
     tree = cKDTree(v) if tree is None else tree  # (a tree over ``v``, if the caller has one)
-    d_scan = np.minimum(tree.query(fitter.scan_sample, distance_upper_bound=cap)[0], cap)
+    d_scan = np.minimum(tree.query(fitter.scan_sample, distance_upper_bound=cap, workers=-1)[0], cap)
     return float(d_model.mean() + d_scan.mean())
 
 
@@ -529,17 +531,12 @@ def _ranked_starts(fitter, model, yaws, options, history):
     """``(yaw, pose name)`` starts to try: per facing the pose with the best overlap, the next
     one when its overlap is within :data:`TIED_OVERLAP` of it, and the rest pose."""
     extra = {k: v for k, v in fitter.pose_init.items() if k != "t-pose"}
-    bones = pose_bones(list(model.bone_names))
-    candidates = pose_candidates(model, bones, fitter.pose_init.get("t-pose"),
+    candidates = pose_candidates(model, pose_bones(list(model.bone_names)), fitter.pose_init.get("t-pose"),
                                  names=options.hypotheses, legs_apart=options.legs_apart)
     fitter.pose_init.update(candidates)
     starts = []
     for yaw in yaws:
         ranked = sorted((_overlap(fitter, yaw, fitter.pose_init[n]), n) for n in (*candidates, *extra))
-        # and starts with the two arms posed apart (one hand on a hip, the other hanging)
-        mixed = mixed_arms(fitter.pose_init, [n for _, n in ranked], bones, lambda pose: _overlap(fitter, yaw, pose))
-        fitter.pose_init.update({name: pose for name, (pose, _) in mixed.items()})
-        ranked = sorted([*ranked, *((score, name) for name, (_, score) in mixed.items())])
         history.append({"stage": "starts", "yaw_deg": float(np.degrees(yaw)),
                         "overlap_mm": {n: 1000 * o for o, n in ranked}})
         starts.append((yaw, ranked[0][1]))
@@ -560,6 +557,11 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
     """The hypothesis trials and the pose/shape rounds of :func:`fit_points`; ``step`` is
     called once per trial and per round."""
     for yaw, arms in starts:
+        # every trial draws the same random pairs, whichever trials ran before it: a trial
+        # added or dropped changes no other trial's outcome (with one generator through them all,
+        # a third trial changed which of the other two won: bench_clothed.py's dress-tpose, from
+        # t-pose to rest), and the trials are compared on common random numbers
+        fitter.rng = np.random.default_rng([options.seed, 1])
         params = fitter.start(yaw, arms)
         params["pose_mean"] = params["pose"]  # stiff about the start, not about the rest pose
         for r in range(options.hypothesis_rounds):
@@ -576,6 +578,7 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
              f"{score:.1f} mm mean pair distance, {100 * share:.0f}% compatible")
     trials.sort(key=lambda t: t[0])
     _, params, yaw, arms = trials[0]
+    fitter.rng = np.random.default_rng([options.seed, 2])  # (the rounds' own, whichever trials ran)
     if options.scale_into_shape:
         params = fitter.scale_into_shape(params)
         # from here β carries the stature: the global scale only absorbs what it cannot

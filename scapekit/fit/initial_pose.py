@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["HANDS_ON_HIPS", "HAND_AT_FACE", "ARM_ACROSS", "arm_hypotheses", "facing_yaws", "mixed_arms", "pose_candidates",
-           "shoulder_yaws", "surface_centre"]
+__all__ = ["HANDS_ON_HIPS", "HAND_AT_FACE", "ARM_ACROSS", "arm_hypotheses", "facing_yaws", "pose_candidates", "shoulder_yaws",
+           "surface_centre"]
 
 
 def shoulder_yaws(points):
@@ -166,73 +166,6 @@ def pose_candidates(model, bones, t_pose=None,
                 turn(legs, f"thigh_{side}", (0.0, 0.0, sign), np.radians(12.0))
                 turn(legs, f"foot_{side}", (0.0, 0.0, -sign), np.radians(12.0))
             out[f"{name}+legs"] = legs
-    return out
-
-
-#: the posable bones of each arm (game_engine names), which :func:`mixed_arms` swaps
-ARM_BONES = {"l": ("clavicle_l", "upperarm_l", "lowerarm_l"), "r": ("clavicle_r", "upperarm_r", "lowerarm_r")}
-
-
-def mixed_arms(poses, ranked, bones, overlap, k=3):
-    """Starts whose two arms come from different poses — one hand on the hip holding a skirt,
-    the other hanging (bench_real.py's DancingGirl); one hand at the face, the other down —
-    which :func:`pose_candidates`' symmetric poses and two face poses do not hold.
-
-    Two kinds, on the best start's trunk and legs: the left arm of one of the ``k`` best-ranked
-    arm poses with the right arm of another; and coordinate descent on the overlap, the left
-    arm taking, of every candidate's left arm, the one whose start overlaps the scan best, the
-    right arm then likewise. About 20 overlap tests (:func:`~scapekit.fit.fit._overlap`,
-    ~16 ms each) per facing.
-
-    Parameters
-    ----------
-    poses : dict of str -> (n_pose_bones, 3) float array
-        The candidates (``"<arms>+legs"``: legs apart; their arms are their base pose's).
-    ranked : list of str
-        Candidate names, best overlap first.
-    bones : list of (str, str)
-        The fit's posable bones, as :func:`pose_candidates` takes them.
-    overlap : callable
-        ``overlap(pose) -> float``, lower is better.
-
-    Returns
-    -------
-    dict of str -> (pose, overlap)
-        Named ``"<left arm's pose>|<right arm's pose>"`` (``+legs`` as the best start's).
-    """
-    pos = {ge: k for k, (_, ge) in enumerate(bones)}
-    if not ranked or not all(b in pos for side in ARM_BONES.values() for b in side):
-        return {}
-    index = {side: [pos[b] for b in ARM_BONES[side]] for side in "lr"}
-    best = ranked[0]
-    legs = "+legs" if best.endswith("+legs") else ""
-    names = [n for n in ranked if not n.endswith("+legs") and "|" not in n]
-    out = {}
-
-    def mix(left, right):
-        pose = np.array(poses[best], dtype=np.float64)
-        pose[index["l"]], pose[index["r"]] = poses[left][index["l"]], poses[right][index["r"]]
-        return pose
-
-    top = list(dict.fromkeys(n.removesuffix("+legs") for n in ranked if "|" not in n))[:k]
-    for left in top:
-        for right in top:
-            if left != right:
-                pose = mix(left, right)
-                out[f"{left}|{right}{legs}"] = (pose, overlap(pose))
-    chosen = dict.fromkeys("lr", best.removesuffix(legs))
-    score = overlap(mix(chosen["l"], chosen["r"]))
-    for side in "lr":
-        for name in names:
-            trial = {**chosen, side: name}
-            key = f"{trial['l']}|{trial['r']}{legs}"
-            if trial == chosen:
-                continue
-            s = out[key][1] if key in out else overlap(mix(trial["l"], trial["r"]))
-            if s < score:
-                chosen, score = trial, s
-    if chosen["l"] != chosen["r"]:
-        out[f"{chosen['l']}|{chosen['r']}{legs}"] = (mix(chosen["l"], chosen["r"]), score)
     return out
 
 
