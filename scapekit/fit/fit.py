@@ -43,7 +43,7 @@ from .._progress import as_progress, steps
 from ..geometry import vertex_areas, vertex_normals
 from .contact import body_parts, floor_pairs, joined, self_contact_pairs
 from .correspondences import Pairs, compatible_pairs
-from .initial_pose import facing_yaws, pose_candidates, surface_centre
+from .initial_pose import facing_yaws, mixed_arms, pose_candidates, surface_centre
 from .labels import (GARMENT_MM, GROW_MM, SHOD_SHARE, UNSHOD_SHARE, feet_cloth_share, foot_vertices, hand_weight,
                      label_scan, scan_graph, signed_offsets)
 from .report import fit_stats, self_intersection, unexplained_parts
@@ -151,6 +151,10 @@ class FitOptions:
     #: None: shoes are not told apart.
     shoe_sole: float | None = 0.015
     n_floor_pairs: int = 128
+    #: a fit that fails its check is fitted once more (:func:`fit_scan`): without the start
+    #: it won from, and with starts whose arms are posed apart (one hand on a hip, the other
+    #: hanging: :func:`~scapekit.fit.initial_pose.mixed_arms`); the second answer is kept if it passes
+    retry: bool = True
 
 
 class RoundPairs(NamedTuple):
@@ -484,7 +488,7 @@ def _score(pairs: Pairs):
 
 
 def fit_points(model, points, normals=None, *, options: FitOptions | None = None,
-               pose_init: dict | None = None, progress=None, tree=None, faces=None):
+               pose_init: dict | None = None, progress=None, tree=None, faces=None, failed=None):
     """Fit M(θ, β) to scan points in the model frame (Y up, soles near y = 0).
 
     Parameters
@@ -501,6 +505,9 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     faces : (n_scan_faces, 3) int array, optional
         The scan's triangles: the neighbourhoods the skin / garment labels are smoothed over
         (a point cloud uses its nearest neighbours).
+    failed : dict, optional
+        The ``info`` of a fit of these points that failed its check: fitted again without the
+        start it won from, and with the starts whose arms are posed apart (:func:`mixed_arms`).
 
     Returns
     -------
@@ -522,35 +529,51 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     # 1. hypotheses: facing (1-2) x the starting poses that overlap the scan best
     trials = []
     yaws = facing_yaws(fitter.points)
-    starts = _ranked_starts(fitter, model, yaws, options, history)
+    starts = _ranked_starts(fitter, model, yaws, options, history, failed)
     with steps(progress, total=len(starts) + options.max_rounds, desc="fitting", unit="step") as step:
         return _fit_rounds(fitter, options, starts, trials, history, tic, step)
 
 
-def _ranked_starts(fitter, model, yaws, options, history):
+def _ranked_starts(fitter, model, yaws, options, history, failed=None):
     """``(yaw, pose name)`` starts to try: per facing the pose with the best overlap, the next
-    one when its overlap is within :data:`TIED_OVERLAP` of it, and the rest pose."""
+    one when its overlap is within :data:`TIED_OVERLAP` of it, and the rest pose. Fitting again
+    after a ``failed`` fit (its ``info``): not the start that fit won from, and the
+    :data:`MIXED_STARTS` best starts whose arms are posed apart (:func:`mixed_arms`) too."""
     extra = {k: v for k, v in fitter.pose_init.items() if k != "t-pose"}
-    candidates = pose_candidates(model, pose_bones(list(model.bone_names)), fitter.pose_init.get("t-pose"),
+    bones = pose_bones(list(model.bone_names))
+    candidates = pose_candidates(model, bones, fitter.pose_init.get("t-pose"),
                                  names=options.hypotheses, legs_apart=options.legs_apart)
     fitter.pose_init.update(candidates)
     starts = []
     for yaw in yaws:
         ranked = sorted((_overlap(fitter, yaw, fitter.pose_init[n]), n) for n in (*candidates, *extra))
+        mixed = []
+        if failed is not None:
+            apart = mixed_arms(fitter.pose_init, [n for _, n in ranked], bones)
+            fitter.pose_init.update(apart)
+            mixed = sorted((_overlap(fitter, yaw, pose), n) for n, pose in apart.items())
+            lost = abs((np.degrees(yaw) - failed["yaw_deg"] + 180) % 360 - 180) < 1.0
+            ranked = [(o, n) for o, n in ranked if not (lost and n == failed["arms"])]
+            mixed = [(o, n) for o, n in mixed if not (lost and n == failed["arms"])]
         history.append({"stage": "starts", "yaw_deg": float(np.degrees(yaw)),
-                        "overlap_mm": {n: 1000 * o for o, n in ranked}})
-        starts.append((yaw, ranked[0][1]))
+                        "overlap_mm": {n: 1000 * o for o, n in sorted([*ranked, *mixed])}})
+        names = [ranked[0][1], *(n for _, n in mixed[:MIXED_STARTS])]
         # a runner-up within TIED_OVERLAP of the best is tried too: on a body far from the
         # mean (a stylised T-posed character in long sleeves: hands on hips 75.3 mm, T-pose
         # 75.9 mm) the overlap of a mean body cannot tell them apart; the trials can
         close = [n for o, n in ranked[1:] if o <= (1 + TIED_OVERLAP) * ranked[0][0] and n != "rest"]
         if close:
-            starts.append((yaw, close[0]))
+            names.append(close[0])
         # the template's own A-pose is always tried too: it is where most scans start from,
         # and the overlap of a mean body is a coarse cue on a body far from the mean
-        if ranked[0][1] != "rest" and "rest" in candidates:
-            starts.append((yaw, "rest"))
+        if "rest" not in names and "rest" in candidates and any(n == "rest" for _, n in ranked):
+            names.append("rest")
+        starts.extend((yaw, n) for n in names)
     return starts
+
+
+#: fitting again after a failed check, the starts with the arms apart tried per facing
+MIXED_STARTS = 2
 
 
 def _fit_rounds(fitter, options, starts, trials, history, tic, step):
@@ -700,10 +723,9 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     from ..assets import load_template
     from ..errors import BadInputError
     from ..model import load_or_build_model
-    from .labels import describe_garments
-    from .skeleton import skeleton_report
-    from .solver import posed_model
-    from .stage import Fit, assess
+    from scipy.spatial.transform import Rotation
+
+    from .stage import Fit
 
     progress = as_progress(progress)
     model = model or load_or_build_model(progress=progress)
@@ -732,35 +754,31 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     options = options or FitOptions()
     params, history, info = fit_points(model, sample, sample_normals, options=options, pose_init=pose_init,
                                        progress=progress, tree=tree, faces=sample_faces)
-    jm = model.to_jax()
-    pose_index = jnp.asarray([names.index(b) for b in info["pose_bones"]])
-    vertices, joints = posed_model(jm, pose_index, params)
-    vertices = np.asarray(vertices, dtype=np.float64)
-    joints = np.asarray(joints, dtype=np.float64)
-
-    # measured on the scan's surface: a coarse mesh's between its vertices as well
-    if surface[0] is not sample:
-        tree = cKDTree(surface[0])
+    if surface[0] is not sample:  # measured on the scan's surface: a coarse mesh's between its vertices too
+        measured_tree = cKDTree(surface[0])
+    else:
+        measured_tree = tree
+    result = _assessed(model, params, info, surface, measured_tree, options)
+    if options.retry and not result.quality["passed"]:
+        # fitted again, without the start the first answer won from and with starts whose arms
+        # are posed apart: kept if it passes (the check is the judge of both)
+        again = fit_points(model, sample, sample_normals, options=options, pose_init=pose_init,
+                           progress=progress, tree=tree, faces=sample_faces, failed=info)
+        second = _assessed(model, again[0], again[2], surface, measured_tree, options)
+        first = {"yaw_deg": info["yaw_deg"], "arms": info["arms"], "verdict": result.quality["verdict"],
+                 "reasons": result.quality["reasons"]}
+        if second.quality["passed"]:
+            params, history, info = again[0], [*history, {"stage": "retry", "failed": first}, *again[1]], again[2]
+            info["retried"] = first
+            result = second
+        else:
+            info["retry"] = {"arms": again[2]["arms"], "verdict": second.quality["verdict"],
+                             "reasons": second.quality["reasons"]}
+            history = [*history, {"stage": "retry", "failed": first, **info["retry"]}]
     points, faces, normals = surface
-    offsets, nearest = surface_offsets(points, vertices, model.faces)
-    residuals = np.abs(offsets)
-    labels = np.zeros(len(points), np.int8)
-    if options.clothing:
-        labels = label_scan(points, offsets, nearest, model.weights, names, faces=faces,
-                            garment_mm=options.garment_mm, grow_mm=options.grow_mm)
-    stats, explained = fit_stats(residuals, offsets, labels, vertices, model.faces, points, tree, nearest, normals)
-    hands = hand_weight(model.weights, names) > 0.5
-    stats["self_intersection"] = self_intersection(vertices, model.faces, exclude=hands)
-    full_pose = np.zeros((model.n_joints, 3))
-    full_pose[np.asarray(pose_index)] = np.asarray(params["pose"])
-    from scipy.spatial.transform import Rotation
-
-    scale = float(np.exp(params["log_scale"]))
-    betas = np.asarray(params["betas"], dtype=np.float64)
-    garments = describe_garments(labels, nearest, model.weights, names)
-    found = unexplained_parts(points, faces, explained, joints, names, cloth=labels > 0)
-    quality = assess(stats, betas, scale, float(np.ptp(vertices[:, 1])), garments=garments,
-                     skeleton=skeleton_report(model, betas, pose=full_pose), found=found)
+    vertices, joints, residuals, labels, stats, quality = (result.vertices, result.joints, result.residuals,
+                                                           result.labels, result.stats, result.quality)
+    full_pose, scale, betas = result.pose, result.scale, result.betas
     info["total_s"] = time.perf_counter() - tic
     if len(points) > n_scan:  # measured on the subdivided surface: the scan's own vertices come first
         info["measured_points"] = len(points)
@@ -777,3 +795,53 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
                     "translation": np.asarray(frame.translation)},
         info=info, scan_labels=labels,
     )
+
+
+class _Assessed(NamedTuple):
+    vertices: np.ndarray
+    joints: np.ndarray
+    residuals: np.ndarray
+    labels: np.ndarray
+    stats: dict
+    quality: dict
+    pose: np.ndarray
+    scale: float
+    betas: np.ndarray
+
+
+def _assessed(model, params, info, surface, tree, options):
+    """A fit's body, its distances and labels on the measured ``surface`` (``tree`` over its
+    points) and the check's verdict (:func:`~scapekit.fit.stage.assess`)."""
+    from .labels import describe_garments
+    from .report import limb_coverage
+    from .skeleton import skeleton_report
+    from .stage import assess
+
+    names = list(model.bone_names)
+    jm = model.to_jax()
+    pose_index = jnp.asarray([names.index(b) for b in info["pose_bones"]])
+    vertices, joints = posed_model(jm, pose_index, params)
+    vertices = np.asarray(vertices, dtype=np.float64)
+    joints = np.asarray(joints, dtype=np.float64)
+    points, faces, normals = surface
+    offsets, nearest = surface_offsets(points, vertices, model.faces)
+    residuals = np.abs(offsets)
+    labels = np.zeros(len(points), np.int8)
+    if options.clothing:
+        labels = label_scan(points, offsets, nearest, model.weights, names, faces=faces,
+                            garment_mm=options.garment_mm, grow_mm=options.grow_mm)
+    stats, explained, covered = fit_stats(residuals, offsets, labels, vertices, model.faces, points, tree, nearest,
+                                          normals)
+    hands = hand_weight(model.weights, names) > 0.5
+    stats["self_intersection"] = self_intersection(vertices, model.faces, exclude=hands)
+    full_pose = np.zeros((model.n_joints, 3))
+    full_pose[np.asarray(pose_index)] = np.asarray(params["pose"])
+    scale = float(np.exp(params["log_scale"]))
+    betas = np.asarray(params["betas"], dtype=np.float64)
+    garments = describe_garments(labels, nearest, model.weights, names)
+    found = unexplained_parts(points, faces, explained, joints, names, cloth=labels > 0)
+    limbs = limb_coverage(covered, model.weights, names)
+    stats["limb_coverage"] = min(limbs.values(), default=1.0)
+    quality = assess(stats, betas, scale, float(np.ptp(vertices[:, 1])), garments=garments,
+                     skeleton=skeleton_report(model, betas, pose=full_pose), found=found, limbs=limbs)
+    return _Assessed(vertices, joints, residuals, labels, stats, quality, full_pose, scale, betas)

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["HANDS_ON_HIPS", "HAND_AT_FACE", "ARM_ACROSS", "arm_hypotheses", "facing_yaws", "pose_candidates", "shoulder_yaws",
-           "surface_centre"]
+__all__ = ["HANDS_ON_HIPS", "HAND_AT_FACE", "ARM_ACROSS", "arm_hypotheses", "facing_yaws", "mixed_arms", "pose_candidates",
+           "shoulder_yaws", "surface_centre"]
 
 
 def shoulder_yaws(points):
@@ -166,6 +166,54 @@ def pose_candidates(model, bones, t_pose=None,
                 turn(legs, f"thigh_{side}", (0.0, 0.0, sign), np.radians(12.0))
                 turn(legs, f"foot_{side}", (0.0, 0.0, -sign), np.radians(12.0))
             out[f"{name}+legs"] = legs
+    return out
+
+
+#: the posable bones of each arm (game_engine names), which :func:`mixed_arms` swaps
+ARM_BONES = {"l": ("clavicle_l", "upperarm_l", "lowerarm_l"), "r": ("clavicle_r", "upperarm_r", "lowerarm_r")}
+
+
+def mixed_arms(poses, ranked, bones, k=4):
+    """Starts whose two arms come from different poses — one hand on the hip, the other
+    hanging; one hand at the face, the other down — which :func:`pose_candidates`' symmetric
+    poses and two face poses do not hold: the left arm of one of the ``k`` best-ranked arm
+    poses with the right arm of another, on the best start's trunk and legs.
+
+    A mean body's overlap is too coarse a cue to rank these beside the symmetric starts (it
+    put one within 3 % of the symmetric best on 8 of the 25 bench scans, all symmetric), so
+    the fit tries them only when its first answer fails the check (:func:`~scapekit.fit.fit_scan`).
+    The face poses' arms mirror each other's: two of their mixtures are left out, both hands at
+    the face and both arms across the body, compact poses that the overlap favours on any scan
+    (on bench_clothed.py's T-posed dress-tpose, both hands at the face 48.2 mm, its T-pose 57.0 mm).
+
+    Parameters
+    ----------
+    poses : dict of str -> (n_pose_bones, 3) float array
+        The candidates (``"<arms>+legs"``: legs apart; their arms are their base pose's).
+    ranked : list of str
+        Candidate names, best overlap first.
+    bones : list of (str, str)
+        The fit's posable bones, as :func:`pose_candidates` takes them.
+
+    Returns
+    -------
+    dict of str -> (n_pose_bones, 3) float array
+        Named ``"<left arm's pose>|<right arm's pose>"`` (``+legs`` as the best start's).
+    """
+    pos = {ge: k for k, (_, ge) in enumerate(bones)}
+    if not ranked or not all(b in pos for side in ARM_BONES.values() for b in side):
+        return {}
+    left, right = ([pos[b] for b in ARM_BONES[side]] for side in "lr")
+    best = ranked[0]
+    legs = "+legs" if best.endswith("+legs") else ""
+    top = list(dict.fromkeys(n.removesuffix("+legs") for n in ranked if "|" not in n))[:k]
+    out = {}
+    for a in top:
+        for b in top:
+            if a != b and {a, b} != {"face-l", "face-r"}:
+                pose = np.array(poses[best], dtype=np.float64)
+                pose[left], pose[right] = poses[a][left], poses[b][right]
+                out[f"{a}|{b}{legs}"] = pose
     return out
 
 

@@ -202,6 +202,7 @@ def fit_stats(residuals, offsets, labels, vertices, faces, points, tree, nearest
     explained = (residuals < 0.03) | covering
     under = (cloth[near] & (body_to_scan < CLOTH_MAX)
              & (np.einsum("ij,ij->i", points[near] - vertices, normals) > 0))
+    covered = (body_to_scan < 0.03) | under
     stats = {
         "mean_mm": 1000 * float(residuals.mean()),
         "rms_mm": 1000 * float(np.sqrt(np.mean(residuals**2))),
@@ -213,6 +214,30 @@ def fit_stats(residuals, offsets, labels, vertices, faces, points, tree, nearest
         "hair_share": float(np.mean(labels == 2)),
         "skin_mean_mm": 1000 * float(residuals[skin].mean()) if skin.mean() >= 0.05 else None,
         "explained_coverage": float(np.mean(explained)),
-        "covered_body": float(np.mean((body_to_scan < 0.03) | under)),
+        "covered_body": float(np.mean(covered)),
     }
-    return stats, explained
+    return stats, explained, covered
+
+
+#: the limbs whose cover :func:`limb_coverage` measures: the bone a body vertex weighs most on
+#: makes it part of one (hands and feet aside: a scanner misses fingers and soles)
+LIMBS = {"upper arm": "upperarm", "forearm": "lowerarm", "thigh": "thigh", "shank": "calf"}
+
+
+def limb_coverage(covered, weights, bone_names):
+    """The share of each limb of the fitted body that the scan covers, by name (e.g.
+    ``"forearm (right)"``): ``covered`` is :func:`fit_stats`' mask of body vertices within
+    3 cm of the scan or under its clothing. A limb the fit put where the scan has none — an
+    arm hanging where the scan's hand is on its hip — is barely covered (0-31 % on two such
+    fits), a fitted one is (94-100 % on every bench fit that passed)."""
+    names = list(bone_names)
+    heaviest = np.argmax(np.asarray(weights), axis=1)
+    covered = np.asarray(covered, dtype=bool)
+    out = {}
+    for word, bone in LIMBS.items():
+        for side, name in (("l", "left"), ("r", "right")):
+            b = f"{bone}_{side}"
+            part = heaviest == names.index(b) if b in names else np.zeros(len(covered), bool)
+            if part.any():
+                out[f"{word} ({name})"] = float(covered[part].mean())
+    return out

@@ -18,6 +18,9 @@ __all__ = ["Fit", "surface_distances", "surface_offsets", "assess", "VERDICTS"]
 VERDICTS = ("passed", "passed with clothing", "partial scan", "not a person")
 #: Farthest a garment lies outside the body (metres): a skirt's hem, a loose coat.
 CLOTH_MAX = 0.15
+#: a limb of the fitted body less covered than this by the scan (:func:`assess`'s ``limbs``)
+#: lies where the scan has none
+LIMB_COVERED = 0.6
 #: Most of its surface (a share, hands left out) a fitted body may have inside itself: hands on
 #: the thighs reach 6 %, a body swollen into a statue's drapery 25 % and more
 #: (:func:`scapekit.fit.report.self_intersection`).
@@ -187,7 +190,7 @@ class Fit(Stage, stage="fit", schema=SCHEMA_VERSION):
                 f"{100 * s['body_coverage']:.1f}%; quality {verdict}")
 
 
-def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=()):
+def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=(), limbs=None):
     """The verdict on a fit: could the scan be a (whole) human body in this pose, dressed or not?
 
     ``verdict`` is one of :data:`VERDICTS`:
@@ -221,6 +224,11 @@ def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=())
     found : sequence of str
         What else the fit found in the scan (e.g. "a large object at the hands"), said in the
         reasons when the scan is not explained.
+    limbs : dict of str -> float, optional
+        The share of each limb of the fitted body the scan covers
+        (:func:`scapekit.fit.report.limb_coverage`): one under :data:`LIMB_COVERED` was posed
+        where the scan has no limb (a partial scan, the fit's own verdict kind for a body the
+        scan leaves uncovered), though the rest of the body may fit it well.
     """
     reasons = []
     kind = "passed"
@@ -243,6 +251,14 @@ def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=())
     if covered < 0.8:
         reasons.append(f"only {100 * covered:.0f}% of the fitted body lies within 3 cm of the scan or under its "
                        "clothing: a partial scan (a torso, a bust) or a poor fit cannot be rigged")
+        kind = "partial scan" if kind == "passed" else kind
+    bare = {limb: share for limb, share in (limbs or {}).items() if share < LIMB_COVERED}
+    if bare:
+        shares = ", ".join(f"{100 * share:.0f}%" for share in bare.values())
+        reasons.append(f"the fitted {', '.join(bare)} {'lies' if len(bare) == 1 else 'lie'} where the scan has no "
+                       f"limb ({shares} within 3 cm of the scan or under its clothing): the fit posed "
+                       f"{'it' if len(bare) == 1 else 'them'} wrong (a hand on a hip or at the face, the other arm "
+                       "down?), or the scan lacks it")
         kind = "partial scan" if kind == "passed" else kind
     # Held-out database bodies project to max |β_c| up to ~6 and RMS β up to ~1.8
     # (bench: 100 bodies), so these bounds only catch shapes no database body resembles.
