@@ -1,6 +1,8 @@
 """Fitting under clothing: scan labels, the asymmetric data term, the floor, the segment-length
 prior, the starting poses, the verdicts (issue 14)."""
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -340,6 +342,61 @@ def test_statue_starts_put_one_hand_at_the_face_and_the_other_across(model, jm):
         assert np.allclose(hands["face-l"][side] * mirror, hands["face-r"][other], atol=0.01)
 
 
+def test_mixed_arms_give_each_arm_the_pose_of_another_of_the_best_starts(model):
+    from scapekit.fit.initial_pose import ARM_BONES, mixed_arms
+
+    bones = pose_bones(list(model.bone_names))
+    poses = pose_candidates(model, bones, names=("rest", "a25", "a60", "hands-hips", "face-l", "face-r"))
+    pos = {ge: k for k, (_, ge) in enumerate(bones)}
+    left, right = ([pos[b] for b in ARM_BONES[side]] for side in "lr")
+    ranked = ["hands-hips+legs", "hands-hips", "face-l", "rest", "face-r", "a25", "a60"]
+    mixed = mixed_arms(poses, ranked, bones)
+    # pairs of the four best arm poses (hands-hips, face-l, rest, face-r) but both hands at the
+    # face or both arms across; on the best start's legs
+    top = ("hands-hips", "face-l", "rest", "face-r")
+    expected = {f"{a}|{b}+legs" for a in top for b in top if a != b and {a, b} != {"face-l", "face-r"}}
+    assert set(mixed) == expected and len(expected) == 10
+    for name, pose in mixed.items():
+        a, b = name.removesuffix("+legs").split("|")
+        assert np.array_equal(pose[left], poses[a][left]) and np.array_equal(pose[right], poses[b][right])
+        rest = np.delete(np.arange(len(bones)), left + right)
+        assert np.array_equal(pose[rest], poses["hands-hips+legs"][rest])
+
+
+def test_a_body_with_one_hand_on_the_hip_is_refitted_from_a_start_with_its_arms_apart(model, template, tmp_path):
+    """The right hand on the hip, the left arm down. With only symmetric starts that cannot hold
+    it (hands on the hips, arms 25° out: the template's own A-pose, which reaches this body from
+    its left arm, is left out), the fit poses an arm wrong — from hands on the hips the left
+    forearm lies where the scan has none (on the full model such a fit passed "with clothing",
+    its left hand 24 cm off, before the check measured each limb's cover); the check refuses
+    it, and the second fit, from a start with the arms apart, passes with both hands in place."""
+    from scapekit.fit import fit_scan
+    from scapekit.fit.initial_pose import HANDS_ON_HIPS
+    from scapekit.scan import load_scan
+    from scapekit.synthetic import make_synthetic_scan, model_to_file
+
+    rig = template.skeleton("game_engine")
+    pose = np.zeros((rig.n_joints, 3))
+    for bone in ("upperarm_r", "lowerarm_r"):
+        pose[rig.index(bone)] = HANDS_ON_HIPS[bone]
+    syn = make_synthetic_scan(1011, pose=pose, target_verts=20_000, yaw=0.3)
+    path = tmp_path / "hip.ply"
+    trimesh.Trimesh(syn.vertices, syn.faces, process=False).export(path)
+    scan = load_scan(path, units="m", up="y")
+    options = FitOptions(hypotheses=("hands-hips", "a25"), legs_apart=False)
+    fit = fit_scan(scan, model, options=options)
+    assert "|" not in fit.info["retried"]["arms"] and fit.info["retried"]["verdict"] != "passed"
+    assert any("lies where the scan has no limb" in r for r in fit.info["retried"]["reasons"])
+    assert "|" in fit.info["arms"] and fit.quality["verdict"] == "passed" and fit.stats["mean_mm"] < 1.5
+    joints = scan.frame.to_model(model_to_file(np.asarray(syn.true_joints), 0.3, "y", "m"))
+    names = list(model.bone_names)
+    for bone in ("hand_l", "hand_r", "lowerarm_l", "lowerarm_r"):
+        i = names.index(bone)
+        assert np.linalg.norm(fit.joints[i] - joints[i]) < 0.02, bone
+    no_retry = fit_scan(scan, model, options=dataclasses.replace(options, retry=False))
+    assert not no_retry.passed and "retried" not in no_retry.info
+
+
 def test_verdicts():
     assert assess(_stats(), np.zeros(10), 1.0, 1.7)["verdict"] == "passed"
     clothed = assess(_stats(skin_mean_mm=1.5, explained_coverage=0.99, covered_body=0.97), np.zeros(10), 1.0, 1.7,
@@ -352,6 +409,27 @@ def test_verdicts():
                    found=["something under and around the hips and thighs (a chair, a seat?)"])
     assert chair["verdict"] == "not a person" and any("chair" in r for r in chair["reasons"])
     assert any("cannot explain" in r for r in chair["reasons"])
+
+
+def test_a_limb_the_scan_does_not_cover_fails_the_check_naming_it(model):
+    """A fitted limb under LIMB_COVERED of which the scan covers is a limb posed where the scan
+    has none, though the rest of the body fits (measured by limb_coverage, per heaviest bone)."""
+    from scapekit.fit.report import limb_coverage
+    from scapekit.fit.stage import LIMB_COVERED
+
+    names = list(model.bone_names)
+    forearm = np.argmax(np.asarray(model.weights), axis=1) == names.index("lowerarm_r")
+    covered = ~forearm
+    covered[np.flatnonzero(forearm)[::4]] = True                 # a quarter of the right forearm
+    limbs = limb_coverage(covered, model.weights, names)
+    assert set(limbs) == {f"{w} ({s})" for w in ("upper arm", "forearm", "thigh", "shank") for s in ("left", "right")}
+    assert abs(limbs["forearm (right)"] - 0.25) < 0.01 and all(v == 1.0 for k, v in limbs.items() if k != "forearm (right)")
+    stats = _stats(limb_coverage=min(limbs.values()))
+    q = assess(stats, np.zeros(10), 1.0, 1.7, limbs=limbs)
+    assert not q["passed"] and q["verdict"] == "partial scan"
+    assert any("the fitted forearm (right) lies where the scan has no limb (25%" in r for r in q["reasons"])
+    at = {k: (LIMB_COVERED if k == "forearm (right)" else 1.0) for k in limbs}
+    assert assess(stats, np.zeros(10), 1.0, 1.7, limbs=at)["passed"]
 
 
 def test_the_beta_prior_relaxes_less_under_clothing():
