@@ -385,8 +385,10 @@ def test_a_body_with_one_hand_on_the_hip_is_refitted_from_a_start_with_its_arms_
     scan = load_scan(path, units="m", up="y")
     options = FitOptions(hypotheses=("hands-hips", "a25"), legs_apart=False)
     fit = fit_scan(scan, model, options=options)
-    assert "|" not in fit.info["retried"]["arms"] and fit.info["retried"]["verdict"] != "passed"
-    assert any("lies where the scan has no limb" in r for r in fit.info["retried"]["reasons"])
+    failed = [h["failed"] for h in fit.history if h["stage"] == "retry"]
+    assert fit.info["refits"] == len(failed) >= 1
+    assert "|" not in failed[0]["arms"] and failed[0]["verdict"] != "passed"
+    assert any("lies where the scan has no limb" in r for r in failed[0]["reasons"])
     assert "|" in fit.info["arms"] and fit.quality["verdict"] == "passed" and fit.stats["mean_mm"] < 1.5
     joints = scan.frame.to_model(model_to_file(np.asarray(syn.true_joints), 0.3, "y", "m"))
     names = list(model.bone_names)
@@ -394,7 +396,7 @@ def test_a_body_with_one_hand_on_the_hip_is_refitted_from_a_start_with_its_arms_
         i = names.index(bone)
         assert np.linalg.norm(fit.joints[i] - joints[i]) < 0.02, bone
     no_retry = fit_scan(scan, model, options=dataclasses.replace(options, retry=False))
-    assert not no_retry.passed and "retried" not in no_retry.info
+    assert not no_retry.passed and "refits" not in no_retry.info
 
 
 def test_verdicts():

@@ -151,9 +151,10 @@ class FitOptions:
     #: None: shoes are not told apart.
     shoe_sole: float | None = 0.015
     n_floor_pairs: int = 128
-    #: a fit that fails its check is fitted once more (:func:`fit_scan`): without the start
-    #: it won from, and with starts whose arms are posed apart (one hand on a hip, the other
-    #: hanging: :func:`~scapekit.fit.initial_pose.mixed_arms`); the second answer is kept if it passes
+    #: a fit that fails its check with an arm where the scan has none is fitted again, up to
+    #: :data:`MAX_REFITS` times (:func:`fit_scan`): with starts whose arms are posed apart (one
+    #: hand on a hip, the other down: :func:`~scapekit.fit.initial_pose.mixed_arms`), none posing
+    #: a failed arm as a failed start did; the first answer that passes is kept
     retry: bool = True
 
 
@@ -488,7 +489,7 @@ def _score(pairs: Pairs):
 
 
 def fit_points(model, points, normals=None, *, options: FitOptions | None = None,
-               pose_init: dict | None = None, progress=None, tree=None, faces=None, failed=None):
+               pose_init: dict | None = None, progress=None, tree=None, faces=None, failed=()):
     """Fit M(θ, β) to scan points in the model frame (Y up, soles near y = 0).
 
     Parameters
@@ -505,12 +506,14 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     faces : (n_scan_faces, 3) int array, optional
         The scan's triangles: the neighbourhoods the skin / garment labels are smoothed over
         (a point cloud uses its nearest neighbours).
-    failed : dict, optional
-        The ``info`` of a fit of these points that failed its check: fitted again without the
-        start it won from, and with the starts whose arms are posed apart (:func:`mixed_arms`).
+    failed : list of (yaw degrees, start name, arm sides), optional
+        Fits of these points that failed their check with an arm where the scan has none
+        (``"l"``, ``"r"``): fitted again with the starts whose arms are posed apart too
+        (:func:`mixed_arms`), but none that poses a failed side's arm as a failed start did.
 
     Returns
     -------
+    (params, history, info), or None when ``failed`` leaves no start to try
     params : dict
         Final global rotation, translation, log scale, pose (posable bones) and β.
     history : list of dict
@@ -530,15 +533,24 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     trials = []
     yaws = facing_yaws(fitter.points)
     starts = _ranked_starts(fitter, model, yaws, options, history, failed)
+    if not starts:
+        return None
     with steps(progress, total=len(starts) + options.max_rounds, desc="fitting", unit="step") as step:
         return _fit_rounds(fitter, options, starts, trials, history, tic, step)
 
 
-def _ranked_starts(fitter, model, yaws, options, history, failed=None):
+def _arm_poses(name):
+    """The pose each arm of a start takes, by side: ``"a|b+legs"`` → ``{"l": "a", "r": "b"}``."""
+    left, _, right = name.removesuffix("+legs").partition("|")
+    return {"l": left, "r": right or left}
+
+
+def _ranked_starts(fitter, model, yaws, options, history, failed=()):
     """``(yaw, pose name)`` starts to try: per facing the pose with the best overlap, the next
-    one when its overlap is within :data:`TIED_OVERLAP` of it, and the rest pose. Fitting again
-    after a ``failed`` fit (its ``info``): not the start that fit won from, and the
-    :data:`MIXED_STARTS` best starts whose arms are posed apart (:func:`mixed_arms`) too."""
+    one when its overlap is within :data:`TIED_OVERLAP` of it, and the rest pose. After
+    ``failed`` fits (:func:`fit_points`), the :data:`MIXED_STARTS` best starts whose arms are
+    posed apart (:func:`mixed_arms`) too, and none whose arm on a failed side takes the pose
+    that failed there."""
     extra = {k: v for k, v in fitter.pose_init.items() if k != "t-pose"}
     bones = pose_bones(list(model.bone_names))
     candidates = pose_candidates(model, bones, fitter.pose_init.get("t-pose"),
@@ -548,13 +560,16 @@ def _ranked_starts(fitter, model, yaws, options, history, failed=None):
     for yaw in yaws:
         ranked = sorted((_overlap(fitter, yaw, fitter.pose_init[n]), n) for n in (*candidates, *extra))
         mixed = []
-        if failed is not None:
+        if failed:
             apart = mixed_arms(fitter.pose_init, [n for _, n in ranked], bones)
             fitter.pose_init.update(apart)
             mixed = sorted((_overlap(fitter, yaw, pose), n) for n, pose in apart.items())
-            lost = abs((np.degrees(yaw) - failed["yaw_deg"] + 180) % 360 - 180) < 1.0
-            ranked = [(o, n) for o, n in ranked if not (lost and n == failed["arms"])]
-            mixed = [(o, n) for o, n in mixed if not (lost and n == failed["arms"])]
+            here = [(_arm_poses(arms), sides) for deg, arms, sides in failed
+                    if abs((np.degrees(yaw) - deg + 180) % 360 - 180) < 1.0]
+            ok = lambda n: not any(_arm_poses(n)[s] == arms[s] for arms, sides in here for s in sides)  # noqa: E731
+            ranked, mixed = [(o, n) for o, n in ranked if ok(n)], [(o, n) for o, n in mixed if ok(n)]
+            if not ranked:
+                continue
         history.append({"stage": "starts", "yaw_deg": float(np.degrees(yaw)),
                         "overlap_mm": {n: 1000 * o for o, n in sorted([*ranked, *mixed])}})
         names = [ranked[0][1], *(n for _, n in mixed[:MIXED_STARTS])]
@@ -580,11 +595,6 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
     """The hypothesis trials and the pose/shape rounds of :func:`fit_points`; ``step`` is
     called once per trial and per round."""
     for yaw, arms in starts:
-        # every trial draws the same random pairs, whichever trials ran before it: a trial
-        # added or dropped changes no other trial's outcome (with one generator through them all,
-        # a third trial changed which of the other two won: bench_clothed.py's dress-tpose, from
-        # t-pose to rest), and the trials are compared on common random numbers
-        fitter.rng = np.random.default_rng([options.seed, 1])
         params = fitter.start(yaw, arms)
         params["pose_mean"] = params["pose"]  # stiff about the start, not about the rest pose
         for r in range(options.hypothesis_rounds):
@@ -601,7 +611,6 @@ def _fit_rounds(fitter, options, starts, trials, history, tic, step):
              f"{score:.1f} mm mean pair distance, {100 * share:.0f}% compatible")
     trials.sort(key=lambda t: t[0])
     _, params, yaw, arms = trials[0]
-    fitter.rng = np.random.default_rng([options.seed, 2])  # (the rounds' own, whichever trials ran)
     if options.scale_into_shape:
         params = fitter.scale_into_shape(params)
         # from here β carries the stature: the global scale only absorbs what it cannot
@@ -759,22 +768,29 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     else:
         measured_tree = tree
     result = _assessed(model, params, info, surface, measured_tree, options)
-    if options.retry and not result.quality["passed"]:
-        # fitted again, without the start the first answer won from and with starts whose arms
-        # are posed apart: kept if it passes (the check is the judge of both)
+    failed, attempt, tried = [], result, info
+    while options.retry and not result.quality["passed"] and len(failed) < MAX_REFITS:
+        # an arm posed where the scan has none (a hand on a hip, the other arm down): fitted
+        # again from starts whose arms are posed apart too, none posing a failed arm as a failed
+        # start did; the first answer that passes the check is kept, else the first answer
+        sides = _misposed_arms(attempt.limbs)
+        if not sides:
+            break
+        failed.append((tried["yaw_deg"], tried["arms"], sides))
+        history.append({"stage": "retry", "failed": {"yaw_deg": tried["yaw_deg"], "arms": tried["arms"],
+                                                     "verdict": attempt.quality["verdict"],
+                                                     "reasons": attempt.quality["reasons"]}})
         again = fit_points(model, sample, sample_normals, options=options, pose_init=pose_init,
-                           progress=progress, tree=tree, faces=sample_faces, failed=info)
-        second = _assessed(model, again[0], again[2], surface, measured_tree, options)
-        first = {"yaw_deg": info["yaw_deg"], "arms": info["arms"], "verdict": result.quality["verdict"],
-                 "reasons": result.quality["reasons"]}
-        if second.quality["passed"]:
-            params, history, info = again[0], [*history, {"stage": "retry", "failed": first}, *again[1]], again[2]
-            info["retried"] = first
-            result = second
-        else:
-            info["retry"] = {"arms": again[2]["arms"], "verdict": second.quality["verdict"],
-                             "reasons": second.quality["reasons"]}
-            history = [*history, {"stage": "retry", "failed": first, **info["retry"]}]
+                           progress=progress, tree=tree, faces=sample_faces, failed=failed)
+        if again is None:
+            break
+        again_params, again_history, tried = again
+        attempt = _assessed(model, again_params, tried, surface, measured_tree, options)
+        history.extend(again_history)
+        if attempt.quality["passed"]:
+            params, info, result = again_params, {**tried, "refits": len(failed)}, attempt
+    if failed and not result.quality["passed"]:
+        info["refits"] = len(failed)
     points, faces, normals = surface
     vertices, joints, residuals, labels, stats, quality = (result.vertices, result.joints, result.residuals,
                                                            result.labels, result.stats, result.quality)
@@ -797,6 +813,21 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
     )
 
 
+#: how many times a fit with an arm posed wrong is fitted again (:func:`fit_scan`)
+MAX_REFITS = 2
+
+
+def _misposed_arms(limbs):
+    """The sides (``"l"``, ``"r"``) whose upper arm or forearm the scan does not cover, when the
+    legs are covered (a scan missing its legs too is a partial scan: no start mends that)."""
+    from .stage import LIMB_COVERED
+
+    bare = [limb for limb, share in limbs.items() if share < LIMB_COVERED]
+    if any(limb.startswith(("thigh", "shank")) for limb in bare):
+        return ()
+    return tuple(side[0] for side in ("left", "right") if any(limb.endswith(f"({side})") for limb in bare))
+
+
 class _Assessed(NamedTuple):
     vertices: np.ndarray
     joints: np.ndarray
@@ -807,6 +838,7 @@ class _Assessed(NamedTuple):
     pose: np.ndarray
     scale: float
     betas: np.ndarray
+    limbs: dict
 
 
 def _assessed(model, params, info, surface, tree, options):
@@ -844,4 +876,4 @@ def _assessed(model, params, info, surface, tree, options):
     stats["limb_coverage"] = min(limbs.values(), default=1.0)
     quality = assess(stats, betas, scale, float(np.ptp(vertices[:, 1])), garments=garments,
                      skeleton=skeleton_report(model, betas, pose=full_pose), found=found, limbs=limbs)
-    return _Assessed(vertices, joints, residuals, labels, stats, quality, full_pose, scale, betas)
+    return _Assessed(vertices, joints, residuals, labels, stats, quality, full_pose, scale, betas, limbs)
