@@ -27,6 +27,13 @@ a loaded :class:`~scapekit.scan.Scan` and records the scan↔model transform. St
    The shape step keeps the skeleton's proportions inside the database's range
    (:mod:`scapekit.fit.skeleton`). A bare scan has no vertex beyond ``garment_mm`` of its fit,
    gets no garment label, and is fitted exactly as without these steps.
+4. **Fitted again** (:func:`fit_scan`). The starts are symmetric but for the face poses, and a
+   body with one hand on its hip and the other arm down is fitted with both arms alike: one
+   lies where the scan has none, and the check refuses it (each limb's cover,
+   :func:`~scapekit.fit.report.limb_coverage`). Such a fit is fitted again from starts whose
+   arms are posed apart (:func:`~scapekit.fit.initial_pose.mixed_arms`), none posing a failed
+   arm as before, up to :data:`MAX_REFITS` times; the first answer that passes is kept. A fit
+   that passes at once is the only one made (``bench/bench_arms.py``).
 """
 
 from __future__ import annotations
@@ -517,7 +524,8 @@ def fit_points(model, points, normals=None, *, options: FitOptions | None = None
     params : dict
         Final global rotation, translation, log scale, pose (posable bones) and β.
     history : list of dict
-        One entry per round and hypothesis trial.
+        One entry per round and hypothesis trial (after a refit's ``"retry"`` entry, the
+        refit's own, in :func:`fit_scan`).
     info : dict
         Chosen hypothesis, pose bone names, timings.
     """
@@ -727,7 +735,9 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
         (a low-poly character) is measured on its surface (:func:`measured_surface`), and one
         of fewer than :data:`MIN_POINTS` vertices fitted on it too; ``residuals`` and
         ``scan_labels`` are still its own vertices', and ``info["measured_points"]`` says how
-        many points were measured.
+        many points were measured. A fit refused for an arm posed where the scan has none is
+        fitted again (``options.retry``): ``info["refits"]`` says how many times, and
+        ``history``'s ``"retry"`` entries what each refused answer was.
     """
     from ..assets import load_template
     from ..errors import BadInputError

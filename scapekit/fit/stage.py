@@ -198,7 +198,8 @@ def assess(stats, betas, scale, height, *, garments=(), skeleton=None, found=(),
     * ``"passed"``; ``"passed with clothing"`` when garments or hair were found (``garments``:
       where; the skin fitted, the clothing away from the body);
     * ``"partial scan"``: most of the body has no scan near it, nor clothing over it (a torso
-      alone, a bust);
+      alone, a bust), or a limb of it has none (``limbs``: a limb posed where the scan has
+      none, or one the scan lacks);
     * ``"not a person"``: the body cannot explain the scan (a chair, a sphere: large
       distances where the scan is skin, scan far from the body beyond any clothing), the shape
       is far outside the database (RMS β > 2.5σ or any |β_c| > 8σ), the fitted body passes
