@@ -168,8 +168,10 @@ class Pipeline:
         tic = time.perf_counter()
         fit = fit_scan(scan, model, options=self.fit_options, progress=self.progress if self.verbose else None)
         info = fit.info
+        refits = info.get("refits", 0)
+        again = f"; fitted again {refits}× after an arm lay where the scan has none" if refits else ""
         self._say(f"fitted in {time.perf_counter() - tic:.1f} s ({info.get('rounds', '?')} rounds, facing "
-                  f"{info.get('yaw_deg', 0.0):.0f}°, arms {info.get('arms', '?')})")
+                  f"{info.get('yaw_deg', 0.0):.0f}°, arms {info.get('arms', '?')}{again})")
         self._say(f"fit: {fit.summary()}")
         return fit
 
