@@ -181,7 +181,8 @@ def mixed_arms(poses, ranked, bones, k=4):
 
     A mean body's overlap is too coarse a cue to rank these beside the symmetric starts (it
     put one within 3 % of the symmetric best on 8 of the 25 bench scans, all symmetric), so
-    the fit tries them only when its first answer fails the check (:func:`~scapekit.fit.fit_scan`).
+    the fit tries them only when its first answer fails the check with an arm where the scan
+    has none (:func:`~scapekit.fit.fit_scan`).
     The face poses' arms mirror each other's: two of their mixtures are left out, both hands at
     the face and both arms across the body, compact poses that the overlap favours on any scan
     (on bench_clothed.py's T-posed dress-tpose, both hands at the face 48.2 mm, its T-pose 57.0 mm).

@@ -219,8 +219,8 @@ def fit_stats(residuals, offsets, labels, vertices, faces, points, tree, nearest
     return stats, explained, covered
 
 
-#: the limbs whose cover :func:`limb_coverage` measures: the bone a body vertex weighs most on
-#: makes it part of one (hands and feet aside: a scanner misses fingers and soles)
+#: the limbs whose cover :func:`limb_coverage` measures, by their game_engine bones: the bone a body
+#: vertex weighs most on makes it part of one (hands and feet aside: a scanner misses fingers and soles)
 LIMBS = {"upper arm": "upperarm", "forearm": "lowerarm", "thigh": "thigh", "shank": "calf"}
 
 
@@ -230,14 +230,17 @@ def limb_coverage(covered, weights, bone_names):
     3 cm of the scan or under its clothing. A limb the fit put where the scan has none — an
     arm hanging where the scan's hand is on its hip — is barely covered (0-31 % on two such
     fits), a fitted one is (94-100 % on every bench fit that passed)."""
+    from .solver import pose_bones
+
     names = list(bone_names)
+    bone_of = {ge: b for b, ge in pose_bones(names)}   # game_engine name -> this skeleton's (Mixamo's)
     heaviest = np.argmax(np.asarray(weights), axis=1)
     covered = np.asarray(covered, dtype=bool)
     out = {}
     for word, bone in LIMBS.items():
         for side, name in (("l", "left"), ("r", "right")):
-            b = f"{bone}_{side}"
-            part = heaviest == names.index(b) if b in names else np.zeros(len(covered), bool)
+            b = bone_of.get(f"{bone}_{side}")
+            part = heaviest == names.index(b) if b is not None else np.zeros(len(covered), bool)
             if part.any():
                 out[f"{word} ({name})"] = float(covered[part].mean())
     return out
