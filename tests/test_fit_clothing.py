@@ -363,6 +363,31 @@ def test_mixed_arms_give_each_arm_the_pose_of_another_of_the_best_starts(model):
         assert np.array_equal(pose[rest], poses["hands-hips+legs"][rest])
 
 
+def test_only_an_arm_the_scan_does_not_cover_is_fitted_again_and_a_failed_arm_is_not_tried_twice(model, jm):
+    """A refit is for an arm posed wrong: not for a scan without legs too (partial), nor for a
+    fit whose limbs are all covered; and its starts leave out every one posing a failed side's
+    arm as the failed start did."""
+    import scapekit.fit.fit as ff
+
+    limbs = {f"{w} ({s})": 1.0 for w in ("upper arm", "forearm", "thigh", "shank") for s in ("left", "right")}
+    assert ff._misposed_arms(limbs) == ()
+    assert ff._misposed_arms({**limbs, "forearm (left)": 0.3}) == ("l",)
+    assert ff._misposed_arms({**limbs, "forearm (left)": 0.3, "upper arm (right)": 0.1}) == ("l", "r")
+    assert ff._misposed_arms({**limbs, "forearm (left)": 0.3, "shank (right)": 0.2}) == ()
+    assert ff._arm_poses("rest|hands-hips+legs") == {"l": "rest", "r": "hands-hips"}
+    assert ff._arm_poses("face-l") == {"l": "face-l", "r": "face-l"}
+
+    body = np.asarray(model.mean_vertices)           # a scan: the mean body itself
+    options = FitOptions()
+    fitter = ff._Fitter(model, body, vertex_normals(body, model.faces), options, {}, faces=np.asarray(model.faces))
+    yaw = 0.0
+    failed = [(0.0, "hands-hips", ("l",))]
+    starts = ff._ranked_starts(fitter, model, [yaw], options, [], failed)
+    assert starts and all(ff._arm_poses(n)["l"] != "hands-hips" for _, n in starts)
+    assert any("|" in n for _, n in starts)                       # the arms posed apart are tried
+    assert ff._ranked_starts(fitter, model, [yaw], options, []) == ff._ranked_starts(fitter, model, [yaw], options, [], ())
+
+
 def test_a_body_with_one_hand_on_the_hip_is_refitted_from_a_start_with_its_arms_apart(model, template, tmp_path):
     """The right hand on the hip, the left arm down. With only symmetric starts that cannot hold
     it (hands on the hips, arms 25° out: the template's own A-pose, which reaches this body from
