@@ -53,21 +53,20 @@ WRONG = 0.05
 
 def arm_pose(template, arms):
     """θ for the template's skeleton with each named arm posed (the rest of the body at rest)."""
-    from scapekit.fit.initial_pose import HAND_AT_FACE, HANDS_ON_HIPS
+    from scapekit.fit.initial_pose import HAND_AT_FACE, HANDS_ON_HIPS, _mirrored
 
     rig = template.skeleton("game_engine")
     frames = rig.rest_frames(template.points)
     pose = np.zeros((rig.n_joints, 3))
-    mirror = np.array([1.0, -1.0, -1.0])  # left-arm rotations to the right arm's (initial_pose._mirrored)
     for side, kind in arms.items():
         if kind == "out":  # the upper arm 25° further from the body than at rest
             j = rig.index(f"upperarm_{side}")
             pose[j] = np.radians(25.0) * (frames[j].T @ np.array([0.0, 0.0, 1.0 if side == "l" else -1.0]))
             continue
-        table = HANDS_ON_HIPS if kind == "hip" else HAND_AT_FACE
-        for bone in ("upperarm", "lowerarm"):
-            left = np.asarray(table[f"{bone}_l"], dtype=np.float64)
-            pose[rig.index(f"{bone}_{side}")] = left if side == "l" else left * mirror
+        table = HANDS_ON_HIPS if kind == "hip" else HAND_AT_FACE    # the right arm's are the left's mirrored
+        left = {bone: rotation for bone, rotation in table.items() if bone.endswith("_l")}
+        for bone, rotation in (left if side == "l" else _mirrored(left)).items():
+            pose[rig.index(bone)] = rotation
     return pose
 
 

@@ -798,25 +798,22 @@ def fit_scan(scan, model=None, *, options: FitOptions | None = None, progress=No
         attempt = _assessed(model, again_params, tried, surface, measured_tree, options)
         history.extend(again_history)
         if attempt.quality["passed"]:
-            params, info, result = again_params, {**tried, "refits": len(failed)}, attempt
-    if failed and not result.quality["passed"]:
+            params, info, result = again_params, tried, attempt
+    if failed:
         info["refits"] = len(failed)
-    points, faces, normals = surface
-    vertices, joints, residuals, labels, stats, quality = (result.vertices, result.joints, result.residuals,
-                                                           result.labels, result.stats, result.quality)
-    full_pose, scale, betas = result.pose, result.scale, result.betas
     info["total_s"] = time.perf_counter() - tic
-    if len(points) > n_scan:  # measured on the subdivided surface: the scan's own vertices come first
-        info["measured_points"] = len(points)
+    residuals, labels = result.residuals, result.labels
+    if len(surface[0]) > n_scan:  # measured on the subdivided surface: the scan's own vertices come first
+        info["measured_points"] = len(surface[0])
         residuals, labels = residuals[:n_scan], labels[:n_scan]
     frame = scan.frame
     return Fit(
-        pose=full_pose, betas=betas,
+        pose=result.pose, betas=result.betas,
         # (SciPy's Rodrigues: JAX's run op by op in a fresh process costs 0.3 s)
         rotation=Rotation.from_rotvec(np.array(params["rotation"], dtype=np.float64)).as_matrix(),
-        translation=np.asarray(params["translation"], dtype=np.float64), scale=scale,
-        vertices=vertices, joints=joints, residuals=residuals, stats=stats, quality=quality,
-        history=history,
+        translation=np.asarray(params["translation"], dtype=np.float64), scale=result.scale,
+        vertices=result.vertices, joints=result.joints, residuals=residuals, stats=result.stats,
+        quality=result.quality, history=history,
         scan_frame={"scale": float(frame.scale), "rotation": np.asarray(frame.rotation),
                     "translation": np.asarray(frame.translation)},
         info=info, scan_labels=labels,
